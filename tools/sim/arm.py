@@ -416,7 +416,9 @@ class SimArm(Arm):
         # PFL and recovery.
         self.operator = operator
         self.recovery = recovery
-        self.contact = ContactMonitor(operator) if operator is not None else None
+        self.contact = (
+            ContactMonitor(operator, self._layout.lever_arms()) if operator is not None else None
+        )
         self.protective_stops = 0
         #: The message of a controller fault holding the arm (None: no fault).
         self.fault: str | None = None
@@ -475,6 +477,11 @@ class SimArm(Arm):
             self._segments_cache = self._layout.segments_from(self.kin.frame_points())
             self._segments_q = self._fk_q
         return self._segments_cache
+
+    def _capsules(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Capsule ends and radii at the current q (callers: read only)."""
+        starts, ends = self._segments()
+        return starts, ends, self._layout.radii
 
     def link_capsules(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Arm capsules now: starts, ends (9x3) [m] and radii (9) [m] (copies)."""
@@ -765,8 +772,7 @@ class SimArm(Arm):
         if self.contact is not None and self.operator is not None and self.operator.humans:
             tcp = self._tcp_matrix()
             self.operator.update(self.time, tcp[:3, 3])
-            starts, ends = self._segments()
-            if self.contact.check(self.time, starts, ends, self._layout.radii):
+            if self.contact.check_joints(self.time, self._q.tolist(), self._capsules):
                 if not self._pstop:
                     self._protective_stop()
         for listener in self.step_listeners:

@@ -8,6 +8,7 @@ is ``origin_i + offset * z_i`` of a DH frame ``i``, so one FK pass gives all of 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +62,8 @@ class CapsuleLayout:
                   (6, 0.0)]  # fmt: skip
         ends = [(0, model.d1), (1, so), (2, so), (2, fo), (3, fo), (4, 0.0), (5, 0.0),
                 (6, 0.0), (6, tool.length)]  # fmt: skip
+        self._link_lengths = [math.hypot(a, d) for a, d in zip(model.dh_a, model.dh_d, strict=True)]
+        self._end_points = tuple(starts + ends)
         # One matrix maps the stacked [origins; axes] (14x3) to [starts; ends] (18x3).
         self._select = np.zeros((2 * len(starts), 14))
         for row, (frame, offset) in enumerate(starts + ends):
@@ -80,6 +83,25 @@ class CapsuleLayout:
                 tool.radius,
             ]
         )
+
+    def lever_arms(self) -> list[float]:
+        """Per joint, a bound on how far any capsule end is from that joint's axis [m].
+
+        Joint ``i`` (1-based) turns DH frames ``i..6`` about the z axis of frame ``i-1``;
+        an end ``origin_j + offset z_j`` on frame ``j >= i`` lies within the sum of the
+        DH link lengths ``hypot(a_k, d_k)``, ``k = i..j``, plus ``|offset|`` of that
+        axis's origin. Hence a joint move ``dq`` (any path between the two joint
+        vectors) moves every capsule end by at most ``sum_i lever_i |dq_i|`` [m].
+        """
+        levers = []
+        for joint in range(1, 7):
+            reach = 0.0
+            for frame, offset in self._end_points:
+                if frame >= joint:
+                    links = sum(self._link_lengths[joint - 1 : frame])
+                    reach = max(reach, links + abs(offset))
+            levers.append(reach)
+        return levers
 
     def segments(self, origins: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Start and end points (9x3 each) [m] from DH frame origins and z axes (7x3)."""

@@ -618,6 +618,8 @@ class Operator:
         self._cache_t: float | None = None
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._rest_arrays: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # Per human: ((intrusion, palm [m], lean [rad]), capsules) of the last moving pose.
+        self._pose_cache: dict[int, tuple[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
         # Everybody at rest: one set of capsules serves every such step.
         self._rest_cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -694,12 +696,34 @@ class Operator:
         intrusion = human.active_intrusion(t)
         if intrusion is None or human.intrusions is None:
             return rest
-        if intrusion.lean_at(t) != 0.0:
+        # The capsules depend on t only through the palm and the trunk lean: while both
+        # hold still (the hand on the path), the same arrays serve every step.
+        palm = intrusion.palm(t)
+        lean = intrusion.lean_at(t)
+        key = (intrusion, palm.tolist(), lean)
+        kept = self._pose_cache.get(human.id)
+        if kept is not None and kept[0][0] is intrusion and kept[0][1:] == key[1:]:
+            return kept[1]
+        capsules = self._moving_capsules(human, t, intrusion, palm, lean, rest)
+        self._pose_cache[human.id] = (key, capsules)
+        return capsules
+
+    def _moving_capsules(
+        self,
+        human: HumanSim,
+        t: float,
+        intrusion: Intrusion,
+        palm: np.ndarray,
+        lean: float,
+        rest: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One intruding human's capsules at ``t`` [s] (palm [m], lean [rad] at ``t``)."""
+        assert human.intrusions is not None
+        if lean != 0.0:
             # The whole upper body moves: rebuild every capsule from the keypoints.
             a, b, r = body_capsules(human.keypoints_at(t))
             return np.array(a), np.array(b), rest[2]
         hand = human.intrusions.hand
-        palm = intrusion.palm(t)
         shoulder = human.rest[f"{hand}_shoulder"]
         elbow, wrist = arm_chain(
             shoulder, palm, human.upper_arm, human.forearm + human.palm_offset, human.forearm

@@ -30,6 +30,7 @@ keeps the deterministic part of it in place.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,10 @@ from tools.sim.operator import Operator
 
 #: Stream tag mixed into every recovery seed so it never coincides with another stream.
 RECOVERY_STREAM = 0x5709
+
+#: Taken off the skip's bound of check_joints [m]: covers the rounding of the sphere
+#: bounds and of forward kinematics (both far below it), so a skip is never wrong.
+SKIP_SLACK = 1e-9
 
 #: Added to the cached bounding-sphere radius of each (rigid) arm capsule [m]: covers the
 #: rounding of forward kinematics, so the broad phase never culls a pair it should keep.
@@ -85,7 +90,7 @@ class ContactMonitor:
     One monitor serves one arm (it caches the arm capsules' lengths, which are rigid).
     """
 
-    def __init__(self, operator: Operator) -> None:
+    def __init__(self, operator: Operator, lever_arms: Sequence[float] | None = None) -> None:
         self.operator = operator
         self.contacts = 0
         self.protective_stops = 0
@@ -93,7 +98,7 @@ class ContactMonitor:
         self.window_min_separation = math.inf  # [m] since reset_window()
         # [m] the smallest exact distance of the last evaluation; the true arm-body
         # distance whenever the window had no record yet (right after reset_window()).
-        self.last_distance = math.inf
+        self._last_distance = math.inf
         self.touching = False
         self.contact_log: list[tuple[float, int]] = []  # (t [s], human id)
         # The body's bounding spheres, kept while the operator returns the same arrays.
@@ -104,6 +109,29 @@ class ContactMonitor:
         self._last_body: np.ndarray | None = None
         self._window = 0  # counts reset_window() calls
         self._evaluated_window = -1
+        # The skip of check_joints (see there): [m per rad] per joint, and what the last
+        # broad phase saw (joints [rad], body ends [m], its smallest sphere bound [m]).
+        self._lever_arms = None if lever_arms is None else [float(x) for x in lever_arms]
+        self.skip_enabled = self._lever_arms is not None
+        self.skipped_steps = 0
+        self._ref_q: list[float] | None = None
+        self._ref_body: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._ref_lower = -math.inf
+        self._pending_q: list[float] | None = None
+
+    @property
+    def last_distance(self) -> float:
+        """The smallest exact distance of the last evaluation [m] (see ``__init__``).
+
+        Reading it turns the skip of ``check_joints`` off for good: a reader (a plot's
+        trace) then sees every step's evaluation, as without the skip.
+        """
+        self.skip_enabled = False
+        return self._last_distance
+
+    @last_distance.setter
+    def last_distance(self, value: float) -> None:
+        self._last_distance = value
 
     def snapshot(self) -> dict[str, float | int | None]:
         """Counters and records for a report (JSON-ready: no record yet is None) [-, m]."""
@@ -124,6 +152,61 @@ class ContactMonitor:
         self.window_min_separation = math.inf
         self._window += 1
         return ended
+
+    def check_joints(
+        self,
+        t: float,
+        q: Sequence[float],
+        capsules: Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]],
+    ) -> bool:
+        """``check`` for an arm at joints ``q`` [rad]; skipped where it provably changes
+        nothing.
+
+        ``capsules()`` returns the arm's capsules at ``q`` (ends Mx3 [m], radii M [m]);
+        it is called only when the check runs. Each check keeps a lower bound of the
+        arm-body distance it saw (exact distances where it computed them, sphere bounds
+        elsewhere). Since then every arm capsule end moved at most ``sum_i lever_i
+        |q_i - q_ref_i|`` (``CapsuleLayout.lever_arms``) and every body end at most the
+        largest body end displacement, and a capsule distance falls by at most the two
+        together. While the bound less that motion stays above the window's record (and
+        0), nothing touches and no record can change: the step is skipped, with the same
+        contacts, records and ``touching`` as ``check``. Only ``last_distance`` would
+        differ (it keeps the last evaluation), so reading it turns the skip off.
+        """
+        if self.skip_enabled and self._ref_q is not None and self._evaluated_window == self._window:
+            body_a, body_b, body_r, _owners = self.operator.body_capsules(t)
+            moved = self._body_motion(body_a, body_b, body_r)
+            if moved is not None:
+                levers = self._lever_arms
+                for i, (joint, ref) in enumerate(zip(q, self._ref_q, strict=True)):
+                    moved += levers[i] * abs(joint - ref)
+                if self._ref_lower - moved - SKIP_SLACK > max(0.0, self.window_min_separation):
+                    self.touching = False
+                    self.skipped_steps += 1
+                    return False
+        self._pending_q = list(q)
+        try:
+            return self.check(t, *capsules())
+        finally:
+            self._pending_q = None
+
+    def _body_motion(
+        self, body_a: np.ndarray, body_b: np.ndarray, body_r: np.ndarray
+    ) -> float | None:
+        """Largest body end displacement since the last broad phase [m] (None: not the
+        same capsules, no bound)."""
+        ref_a, ref_b, ref_r = self._ref_body
+        if body_a is ref_a and body_b is ref_b:
+            return 0.0
+        if body_a.shape != ref_a.shape or not (body_r is ref_r or np.array_equal(body_r, ref_r)):
+            return None
+        moved_a = body_a - ref_a
+        moved_b = body_b - ref_b
+        largest = max(
+            float(np.max((moved_a * moved_a).sum(axis=1))),
+            float(np.max((moved_b * moved_b).sum(axis=1))),
+        )
+        return math.sqrt(largest)
 
     def check(self, t: float, arm_a: np.ndarray, arm_b: np.ndarray, arm_r: np.ndarray) -> bool:
         """Evaluate step ``t`` [s] for arm capsules (Mx3 ends [m], M radii [m]).
@@ -152,8 +235,10 @@ class ContactMonitor:
         squared = (arm_c * arm_c).sum(axis=1)[:, None] + body_squared - 2.0 * (arm_c @ body_c.T)
         lower = np.sqrt(np.maximum(squared, 0.0)) - arm_s[:, None] - body_s_row
         flat = lower.ravel()
-        candidates = np.flatnonzero(flat <= max(0.0, self.window_min_separation))
+        threshold = max(0.0, self.window_min_separation)
+        candidates = np.flatnonzero(flat <= threshold)
         if len(candidates) == 0:
+            self._keep_reference(body_a, body_b, body_r, float(flat.min()))
             self.touching = False
             return False
         # Branch and bound: pairs by increasing lower bound, until none can be closer.
@@ -175,6 +260,16 @@ class ContactMonitor:
             )
             if gap < distance:
                 distance, closest = gap, j
+        if self._pending_q is not None:
+            # Every pair left out is at least its sphere bound away: beyond the record
+            # (not a candidate) or beyond this distance (not reached by the search).
+            others = flat[flat > threshold]
+            self._keep_reference(
+                body_a,
+                body_b,
+                body_r,
+                min(distance, float(others.min())) if len(others) else distance,
+            )
         self.last_distance = distance
         separation = max(0.0, distance)
         self.min_separation = min(self.min_separation, separation)
@@ -188,6 +283,15 @@ class ContactMonitor:
             self.contact_log.append((t, human_id))
             self.operator.withdraw(t, human_id)
         return started
+
+    def _keep_reference(
+        self, body_a: np.ndarray, body_b: np.ndarray, body_r: np.ndarray, lower: float
+    ) -> None:
+        """Keep check_joints' reference: the joints being checked, the body, and a lower
+        bound of the arm-body distance now [m] (none if the check came without joints)."""
+        self._ref_q = self._pending_q
+        self._ref_body = (body_a, body_b, body_r)
+        self._ref_lower = lower
 
     def _arm_sphere_radii(
         self, arm_a: np.ndarray, arm_b: np.ndarray, arm_r: np.ndarray
