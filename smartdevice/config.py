@@ -44,6 +44,10 @@ MAX_POLYGON_SIDES = 64
 #: farther away, and it keeps squared distances far from overflow.
 MAX_LENGTH = 100.0
 
+#: Longest pre-warm lead accepted [s]: a third of the robot's 30 ms period; earlier
+#: than that the caches are cold again by the time the request comes.
+MAX_PREWARM_LEAD = 0.010
+
 SENSOR_SOURCES: tuple[str, ...] = ("none", "stream", "playback")
 PLAYBACK_CLOCKS: tuple[str, ...] = ("controller", "wall")
 STREAM_CLOCKS: tuple[str, ...] = ("wall", "controller")
@@ -235,6 +239,9 @@ class NetworkConfig:
     idle_timeout: float = 1.0  # [s]
     handshake_timeout: float = 2.0  # [s]
     allowlist: tuple[str, ...] = ()
+    #: A throwaway cycle this long before a session's next expected request, when the
+    #: device has been idle, so the request finds the caches warm [s]; 0 = off.
+    prewarm_lead: float = 0.003
 
 
 @dataclass(frozen=True, slots=True)
@@ -635,6 +642,12 @@ class _Reader:
                 low_open=True,
             ),
             allowlist=tuple(allowlist),
+            prewarm_lead=self.number(
+                raw.get("prewarm_lead", d.prewarm_lead),
+                "network.prewarm_lead",
+                0.0,
+                MAX_PREWARM_LEAD,
+            ),
         )
 
     def cross_checks(self, config: CellConfig) -> None:

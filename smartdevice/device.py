@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from collections.abc import Callable
 
 from protocol.errors import LocalProtocolError
@@ -87,9 +88,12 @@ class Device:
         self.recorder = recorder
         self.monitors: list[Monitor] = []
         self.cycles = 0
+        self.prewarms = 0
+        self.last_cycle_at = -math.inf  # device clock of the last answered request [s]
 
     def cycle(self, request: Request, peer: str, now: float) -> Reply:
         """Answer one robot request received at ``now`` [s, device clock]."""
+        self.last_cycle_at = now
         sample = self.sensor.sample(request.t, now)
         want = request.diagnostics or bool(self.monitors)
         try:
@@ -124,6 +128,28 @@ class Device:
         if not request.diagnostics and reply.diagnostics is not None:
             reply = dataclasses.replace(reply, diagnostics=None)
         return reply
+
+    def prewarm(self, request: Request, now: float) -> bool:
+        """A throwaway cycle on ``request`` (a session's last) at ``now`` [s, device
+        clock], so that its next request finds the caches warm; True if it ran.
+
+        After a few milliseconds idle the first cycle runs several times slower than a
+        warm one (``bench cycle``: paced against back-to-back). Nothing of it is kept,
+        recorded or published. Skipped when a request was answered within the last
+        ``network.prewarm_lead``: the caches are warm then.
+        """
+        if now - self.last_cycle_at < self.config.network.prewarm_lead:
+            return False
+        sample = self.sensor.sample(request.t, now)
+        if sample.status is not Status.OK:
+            return False
+        humans = sample.frame.humans if sample.frame is not None else ()
+        try:
+            self.core.cycle(request.q, request.x_trg, request.speed, request.accel, humans)
+        except Exception:  # the real request will meet the same error and report it
+            logger.debug("pre-warm of request %d failed", request.seq, exc_info=True)
+        self.prewarms += 1
+        return True
 
     def publish(self, report: CycleReport) -> None:
         """Hand ``report`` to every monitor; drop the ones that cannot keep up."""

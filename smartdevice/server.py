@@ -80,6 +80,10 @@ REFUSAL_GRACE = 0.5
 #: (the whole exit must fit in 2 s).
 SHUTDOWN_GRACE = 1.0
 
+#: Longest request interval that still counts as a control loop to pre-warm for [s]:
+#: a robot sends every 30 ms (2 ms on a 500 Hz frame); slower than this is not a loop.
+MAX_PREWARM_PERIOD = 0.2
+
 
 class ServerError(Exception):
     """The server cannot start (address in use, bad allowlist); names what and where."""
@@ -106,6 +110,8 @@ class Connection(asyncio.Protocol):
         self.closed: asyncio.Future[None] = self.loop.create_future()
         self._deadline_timer: asyncio.TimerHandle | None = None
         self._write_timer: asyncio.TimerHandle | None = None
+        self._prewarm_timer: asyncio.TimerHandle | None = None
+        self._last_request_at: float | None = None  # loop clock [s]
         self._trace: collections.deque[bytes] = collections.deque(maxlen=TRACE_CHUNKS)
 
     # ----------------------------------------------------------------- admission
@@ -209,7 +215,9 @@ class Connection(asyncio.Protocol):
             logger.info("%s: handshake done (%s dialect)", self.peer, dialect)
             return session.send(Welcome())
         if isinstance(event, Request) and self.port_kind == "robot":
-            return session.send(device.cycle(event, self.peer, now))
+            reply = session.send(device.cycle(event, self.peer, now))
+            self._schedule_prewarm(event, now)
+            return reply
         if isinstance(event, Skeleton):
             status = device.apply_skeleton(event.frame, self.peer, now)
             if status is not Status.OK:
@@ -267,6 +275,29 @@ class Connection(asyncio.Protocol):
 
     # ----------------------------------------------------------------- time and end
 
+    def _schedule_prewarm(self, request: Request, now: float) -> None:
+        """Warm the caches ``prewarm_lead`` before this session's next expected request.
+
+        The next request is expected one interval after this one (a robot's cycle is
+        periodic). Intervals shorter than two leads keep the caches warm by themselves.
+        """
+        lead = self.server.config.network.prewarm_lead
+        last, self._last_request_at = self._last_request_at, now
+        if lead <= 0.0 or last is None:
+            return
+        period = now - last
+        if not 2.0 * lead <= period <= MAX_PREWARM_PERIOD:
+            return
+        if self._prewarm_timer is not None:
+            self._prewarm_timer.cancel()
+        self._prewarm_timer = self.loop.call_at(now + period - lead, self._prewarm, request)
+
+    def _prewarm(self, request: Request) -> None:
+        self._prewarm_timer = None
+        session = self.session
+        if session is not None and session.state is State.RUNNING:
+            self.server.device.prewarm(request, self.loop.time())
+
     def _arm_deadline(self) -> None:
         """One timer per connection, at the session's deadline (None: no timer)."""
         if self.session is None or self._deadline_timer is not None:
@@ -312,7 +343,7 @@ class Connection(asyncio.Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         """Forget the connection: timers, monitor, admission count."""
-        for timer in (self._deadline_timer, self._write_timer):
+        for timer in (self._deadline_timer, self._write_timer, self._prewarm_timer):
             if timer is not None:
                 timer.cancel()
         if self.monitor is not None:

@@ -2,7 +2,8 @@
 
 Random reachable arm states and humans near the arm, measured three ways in one run:
 back-to-back (a tight loop), paced at 33 Hz (one cycle per 30 ms, as in service, where
-caches go cold between ticks) and the straightforward reference (``reference.py``:
+caches go cold between ticks; every other tick pre-warmed as the daemon does, see
+``paced_run``) and the straightforward reference (``reference.py``:
 Python loops over rows, scipy ``linprog`` for ``delta`` and every ``psi_max``) on the
 first cases. Prints one JSON object on stdout; progress goes to stderr.
 """
@@ -13,7 +14,9 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +42,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--paced-cycles",
         type=int,
         default=None,
-        help="cycles of the paced run (default: --cycles; 30 ms each)",
+        help="ticks of the paced run (default: --cycles; 30 ms each, half pre-warmed)",
     )
     parser.add_argument(
         "--baseline-cycles",
@@ -65,6 +68,38 @@ def _percentiles(samples_ns: list[int]) -> tuple[float, float, float]:
         float(np.percentile(arr, 99)),
         float(arr.max()),
     )
+
+
+def _sleep_until(deadline: float) -> None:
+    delay = deadline - time.perf_counter()
+    if delay > 0:
+        time.sleep(delay)
+
+
+def paced_run(
+    one: Callable[[Any], int], cases: list, ticks: int, lead: float
+) -> tuple[list[int], list[int]]:
+    """Time ``one(case)`` once per ``PACED_PERIOD`` tick [ns]; returns ``(cold, warmed)``.
+
+    Odd ticks are pre-warmed as the daemon does for a session (``network.prewarm_lead``):
+    a throwaway cycle on the previous tick's case ``lead`` [s] before the tick. The two
+    kinds alternate so that both see the same machine; with ``lead`` 0 every tick is
+    cold and ``warmed`` is empty.
+    """
+    cold: list[int] = []
+    warmed: list[int] = []
+    next_tick = time.perf_counter() + PACED_PERIOD
+    for k in range(ticks):
+        warm = lead > 0.0 and k % 2 == 1
+        if warm:
+            _sleep_until(next_tick - lead)
+            one(cases[(k - 1) % len(cases)])
+        _sleep_until(next_tick)
+        next_tick += PACED_PERIOD
+        (warmed if warm else cold).append(one(cases[k % len(cases)]))
+        if (k + 1) % 500 == 0:
+            print(f"  paced {k + 1}/{ticks}", file=sys.stderr)
+    return cold, warmed
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,17 +130,13 @@ def run(args: argparse.Namespace) -> int:
         one(case)
     print(f"back-to-back: {len(cases)} cycles", file=sys.stderr)
     tight = [one(case) for case in cases]
-    print(f"paced at {1 / PACED_PERIOD:.0f} Hz: {paced_cycles} cycles", file=sys.stderr)
-    paced = []
-    next_tick = time.perf_counter() + PACED_PERIOD
-    for k in range(paced_cycles):
-        delay = next_tick - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
-        next_tick += PACED_PERIOD
-        paced.append(one(cases[k % len(cases)]))
-        if (k + 1) % 500 == 0:
-            print(f"  paced {k + 1}/{paced_cycles}", file=sys.stderr)
+    lead = config.network.prewarm_lead
+    print(
+        f"paced at {1 / PACED_PERIOD:.0f} Hz: {paced_cycles} cycles, every other one "
+        f"pre-warmed {lead * 1e3:.1f} ms before its tick",
+        file=sys.stderr,
+    )
+    paced, prewarmed = paced_run(one, cases, paced_cycles, lead)
     print(f"reference: {args.baseline_cycles} cycles", file=sys.stderr)
     baseline = []
     worst_delta = 0.0
@@ -121,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     p50, p99, worst = _percentiles(tight)
     paced_p50, paced_p99, paced_max = _percentiles(paced) if paced else (0.0, 0.0, 0.0)
+    warm_p50, warm_p99, warm_max = _percentiles(prewarmed) if prewarmed else (0.0, 0.0, 0.0)
     baseline_p50 = _percentiles(baseline)[0] if baseline else 0.0
     result = {
         "humans": args.humans,
@@ -128,10 +160,15 @@ def run(args: argparse.Namespace) -> int:
         "p50_us": round(p50, 1),
         "p99_us": round(p99, 1),
         "max_us": round(worst, 1),
-        "paced_cycles": paced_cycles,
+        "paced_cycles": len(paced),
         "paced_p50_us": round(paced_p50, 1),
         "paced_p99_us": round(paced_p99, 1),
         "paced_max_us": round(paced_max, 1),
+        "prewarm_lead_s": lead,
+        "prewarmed_cycles": len(prewarmed),
+        "prewarmed_p50_us": round(warm_p50, 1),
+        "prewarmed_p99_us": round(warm_p99, 1),
+        "prewarmed_max_us": round(warm_max, 1),
         "baseline_cycles": len(baseline),
         "baseline_p50_us": round(baseline_p50, 1),
         "speedup": round(baseline_p50 / p50, 1) if baseline else None,

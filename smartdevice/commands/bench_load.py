@@ -29,6 +29,7 @@ from pathlib import Path
 from protocol import ascii
 from protocol.fields import Flags
 from protocol.messages import Hello, Request
+from smartdevice.config import MAX_PREWARM_LEAD, NetworkConfig
 
 #: Longest wait for the daemon to announce its port [s] (it builds the arm model first).
 STARTUP_TIMEOUT = 30.0
@@ -40,6 +41,8 @@ READ_TIMEOUT = 2.0
 #: Joint angles the simulated arms sway around [rad]: the paper's pick pose region.
 HOME_Q = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
 TARGET = (0.3, -0.45, 0.25, 0.0, 3.1416, 0.0)
+#: The daemon's default ``network.prewarm_lead`` [s].
+DEFAULT_PREWARM_LEAD = NetworkConfig().prewarm_lead
 FLAGS = int(Flags.SCALING_ENABLED | Flags.DODGE_ENABLED | Flags.MOVING)
 
 
@@ -54,6 +57,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--humans", type=int, default=1, help="humans in view (1-8)")
     parser.add_argument(
         "--workers", type=int, default=1, help="daemon worker processes (serve --workers)"
+    )
+    parser.add_argument(
+        "--prewarm-lead",
+        type=float,
+        default=DEFAULT_PREWARM_LEAD,
+        help="the daemon's network.prewarm_lead [s] (0 = off; default %(default)s)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON only")
     parser.set_defaults(func=run)
@@ -79,8 +88,17 @@ def _human(index: int, t: float) -> dict:
     return {"id": index + 1, "keypoints": {k: list(v) for k, v in points.items()}}
 
 
-def write_scenario(folder: Path, seconds: float, humans: int, clients: int) -> Path:
-    """A playback file (30 Hz frames) and a cell file using it; returns the cell file."""
+def write_scenario(
+    folder: Path,
+    seconds: float,
+    humans: int,
+    clients: int,
+    prewarm_lead: float = DEFAULT_PREWARM_LEAD,
+) -> Path:
+    """A playback file (30 Hz frames) and a cell file using it; returns the cell file.
+
+    ``prewarm_lead`` [s] is the daemon's ``network.prewarm_lead``.
+    """
     frames = [
         {"t": k / 30.0, "humans": [_human(i, k / 30.0) for i in range(humans)]}
         for k in range(int((seconds + 10.0) * 30.0))
@@ -90,7 +108,7 @@ def write_scenario(folder: Path, seconds: float, humans: int, clients: int) -> P
         "sensor:\n  source: playback\n  playback_file: scenario.json\n"
         "  playback_clock: controller\n  staleness_timeout: 0.2\n"
         f"network:\n  host: 127.0.0.1\n  port: 0\n  max_clients: {clients}\n"
-        "  idle_timeout: 3.0\n"
+        f"  idle_timeout: 3.0\n  prewarm_lead: {prewarm_lead!r}\n"
     )
     path = folder / "cell.yaml"
     path.write_text(cell, encoding="utf-8")
@@ -270,8 +288,13 @@ def run(args: argparse.Namespace) -> int:
             "bench load: need controllers >= 1, rate > 0, seconds > 0, 1-8 humans", file=sys.stderr
         )
         return 2
+    if not 0.0 <= args.prewarm_lead <= MAX_PREWARM_LEAD:
+        print(f"bench load: --prewarm-lead must be in [0, {MAX_PREWARM_LEAD}] s", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory(prefix="smartdevice-bench-") as folder:
-        cell = write_scenario(Path(folder), args.seconds, args.humans, args.controllers + 4)
+        cell = write_scenario(
+            Path(folder), args.seconds, args.humans, args.controllers + 4, args.prewarm_lead
+        )
         process, port = start_daemon(cell, args.workers)
         try:
             result = asyncio.run(load(port, args.controllers, args.rate, args.seconds))
@@ -283,6 +306,7 @@ def run(args: argparse.Namespace) -> int:
                 process.kill()
     result["humans"] = args.humans
     result["workers"] = args.workers
+    result["prewarm_lead_s"] = args.prewarm_lead
     if args.json:
         print(json.dumps(result))
     else:

@@ -72,3 +72,4 @@ network:
   idle_timeout: 1.0        # [s]
   handshake_timeout: 2.0   # [s]
   allowlist: []
+  prewarm_lead: 0.003      # [s] warm-up cycle before an idle session's next request; 0 = off

@@ -47,6 +47,9 @@ def test_default_cell_is_the_paper_like_ur5():
         ("constraints: {walls: [{normal: [0, 0, 0], offset: 0}]}", "constraints.walls[0].normal",
          "no direction"),
         ("network: {port: 70000}", "network.port", "outside"),
+        ("network: {prewarm_lead: -0.001}", "network.prewarm_lead", "outside [0.0, 0.01]"),
+        ("network: {prewarm_lead: 0.05}", "network.prewarm_lead", "outside [0.0, 0.01]"),
+        ("network: {prewarm_lead: yes}", "network.prewarm_lead", "expected a number"),
         ("network: {allowlist: [10.0.0.0/33]}", "network.allowlist[0]", "CIDR"),
         ("sensor: {source: playback}", "sensor.playback_file", "needs a file"),
         ("arm: {model: urdf}", "arm.urdf", "needs the URDF"),
@@ -167,7 +170,7 @@ def test_solve_usage_errors_exit_2(capsys):
 def test_bench_cycle_prints_one_json_object_and_progress_on_stderr():
     result = subprocess.run(
         [sys.executable, "-m", "smartdevice", "bench", "cycle", "--cycles", "20",
-         "--paced-cycles", "3", "--baseline-cycles", "2", "--json"],
+         "--paced-cycles", "4", "--baseline-cycles", "2", "--json"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -176,5 +179,7 @@ def test_bench_cycle_prints_one_json_object_and_progress_on_stderr():
                 "paced_p99_us", "baseline_p50_us", "speedup"):  # fmt: skip
         assert key in data, key
     assert data["cycles"] == 20 and data["humans"] == 1
+    assert data["paced_cycles"] == 2 and data["prewarmed_cycles"] == 2  # ticks alternate
+    assert 0 < data["prewarmed_p50_us"] and 0 < data["paced_p50_us"]
     assert data["baseline_max_delta_diff"] <= 1e-6
     assert "back-to-back" in result.stderr

@@ -121,6 +121,9 @@ def device_config_data(scenario: Scenario) -> dict[str, Any]:
     data["sensor"] = sensor
     network = dict(data.get("network") or {})
     network["host"] = "127.0.0.1"
+    # Lockstep: requests come as fast as the host runs, not on a wall-clock period, so
+    # a warm-up cycle before "the next one" would only be work thrown away.
+    network["prewarm_lead"] = 0.0
     data["network"] = network
     return data
 
