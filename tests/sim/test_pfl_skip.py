@@ -37,9 +37,7 @@ def test_no_capsule_end_moves_more_than_the_lever_bound(q0, q1, scale):
         float(np.max(np.linalg.norm(a1 - a0, axis=1))),
         float(np.max(np.linalg.norm(b1 - b0, axis=1))),
     )
-    bound = sum(
-        lever * abs(x - y) for lever, x, y in zip(LAYOUT.lever_arms(), q1, q0, strict=True)
-    )
+    bound = sum(lever * abs(x - y) for lever, x, y in zip(LAYOUT.lever_arms(), q1, q0, strict=True))
     assert moved <= bound + 1e-12
 
 

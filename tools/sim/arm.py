@@ -579,7 +579,7 @@ class SimArm(Arm):
             tool = rigid_inverse(tool_inv)
         wanted = pose_to_matrix(target)
         flange = wanted @ tool_inv
-        best = self.kin.nearest(self.kin.flange_solutions(flange, float(near[5])), near)
+        best = self.kin.nearest_solution(flange, float(near[5]), near)
         if best is None:
             raise SimArmError(f"Inverse kinematics failed: no solution for {_format_pose(target)}")
         q = np.array(best[1])

@@ -99,6 +99,7 @@ class Kinematics:
         self.flange_id = self.model.getFrameId("flange")
         self._a2, self._a3 = model.a2, model.a3
         self._d1, self._d4, self._d5, self._d6 = model.d1, model.d4, model.d5, model.d6
+        self._hint_branch: Branch | None = None  # nearest_solution's last answer
 
     @staticmethod
     def _build(ur: URModel) -> pin.Model:
@@ -182,6 +183,42 @@ class Kinematics:
         ``branch`` restricts the search to one ``(shoulder, wrist, elbow)`` branch.
         ``q6_hint`` [rad] is used for q6 at a wrist singularity (q6 is then free).
         """
+        solutions: list[tuple[Branch, list[float]]] = []
+        self._solve(flange, q6_hint, branch, None, solutions)
+        return solutions
+
+    def nearest_solution(
+        self, flange: np.ndarray, q6_hint: float, qnear: Sequence[float]
+    ) -> tuple[Branch, list[float]] | None:
+        """``nearest(flange_solutions(flange, q6_hint), qnear)``, the same bits, cheaper.
+
+        The branch of the last answer is solved first; every other branch stops as soon
+        as one of its shifted joints alone costs more than the best so far (a sum of
+        squares is never below one of its terms), so most are never solved in full.
+        """
+        best = _Best(np.asarray(qnear, dtype=float).tolist(), self.ur.position_limit)
+        self._solve(flange, q6_hint, None, best, None, self._hint_branch)
+        if best.branch is None:
+            return None
+        self._hint_branch = best.branch
+        return best.branch, best.shifted
+
+    def _solve(
+        self,
+        flange: np.ndarray,
+        q6_hint: float,
+        branch: Branch | None,
+        best: _Best | None,
+        out: list[tuple[Branch, list[float]]] | None,
+        first: Branch | None = None,
+    ) -> None:
+        """The closed form: every solution into ``out``, or each offered to ``best``.
+
+        With ``best``, a branch whose shoulder, wrist or elbow angle already loses to it
+        is not solved further, and the branch ``first`` is solved before the others (the
+        answer does not depend on the order; ``out`` is always in branch order).
+        """
+        s0, w0, e0 = (0, 0, 0) if first is None else first
         d1, d4, d5, d6 = self._d1, self._d4, self._d5, self._d6
         a2, a3 = self._a2, self._a3
         (xx, yx, zx, px), (xy, yy, zy, py), (xz, yz, zz, pz), _ = flange.tolist()
@@ -189,28 +226,37 @@ class Kinematics:
         p5x, p5y = px - d6 * zx, py - d6 * zy
         radius = math.hypot(p5x, p5y)
         if radius < abs(d4) or radius == 0.0:
-            return []
+            return
         psi = math.atan2(p5y, p5x)
         phi = math.asin(max(-1.0, min(1.0, d4 / radius)))
-        solutions: list[tuple[Branch, list[float]]] = []
-        for shoulder, q1 in enumerate((psi + phi, psi + math.pi - phi)):
+        roots1 = (psi + phi, psi + math.pi - phi)
+        for shoulder in (s0, 1 - s0):
             if branch is not None and branch[0] != shoulder:
                 continue
+            q1 = roots1[shoulder]
             s1, c1 = math.sin(q1), math.cos(q1)
             q1_wrapped = _wrap(q1)
+            if best is not None and best.loses(best.term(q1_wrapped, 0), (shoulder,)):
+                continue
             c5 = zx * s1 - zy * c1
             if abs(c5) > 1.0 + COS_SLACK:
                 continue
             acos5 = math.acos(max(-1.0, min(1.0, c5)))
-            for wrist, q5 in enumerate((acos5, -acos5)):
+            for wrist in (w0, 1 - w0):
                 if branch is not None and branch[1] != wrist:
+                    continue
+                q5 = acos5 if wrist == 0 else -acos5
+                q5_wrapped = _wrap(q5)
+                if best is not None and best.loses(best.term(q5_wrapped, 4), (shoulder, wrist)):
                     continue
                 s5 = math.sin(q5)
                 if abs(s5) < WRIST_SINGULAR:
                     q6 = q6_hint
                 else:
                     q6 = math.atan2(-(yx * s1 - yy * c1) / s5, (xx * s1 - xy * c1) / s5)
-                q5_wrapped, q6_wrapped = _wrap(q5), _wrap(q6)
+                q6_wrapped = _wrap(q6)
+                if best is not None and best.loses(best.term(q6_wrapped, 5), (shoulder, wrist)):
+                    continue
                 s6, c6 = math.sin(q6), math.cos(q6)
                 # Frame 4 from the flange: origin p_F + d5 (s6 X + c6 Y) - d6 Z and x axis
                 # c5 c6 X - c5 s6 Y - s5 Z (expanding T06 (T45 T56)^-1), then seen from
@@ -229,15 +275,22 @@ class Kinematics:
                     continue
                 acos3 = math.acos(max(-1.0, min(1.0, c3)))
                 q234 = math.atan2(x4z, c1 * x4x + s1 * x4y)
-                for elbow, q3 in enumerate((acos3, -acos3)):
+                for elbow in (e0, 1 - e0):
                     if branch is not None and branch[2] != elbow:
+                        continue
+                    q3 = acos3 if elbow == 0 else -acos3
+                    tag = (shoulder, wrist, elbow)
+                    q3_wrapped = _wrap(q3)
+                    if best is not None and best.loses(best.term(q3_wrapped, 2), tag):
                         continue
                     s3 = math.sin(q3)
                     q2 = math.atan2(y, x) - math.atan2(a3 * s3, a2 + a3 * math.cos(q3))
                     q4 = q234 - q2 - q3
-                    q = [q1_wrapped, _wrap(q2), _wrap(q3), _wrap(q4), q5_wrapped, q6_wrapped]
-                    solutions.append(((shoulder, wrist, elbow), q))
-        return solutions
+                    q = [q1_wrapped, _wrap(q2), q3_wrapped, _wrap(q4), q5_wrapped, q6_wrapped]
+                    if best is None:
+                        out.append((tag, q))
+                    else:
+                        best.offer(tag, q)
 
     def nearest(
         self, solutions: list[tuple[Branch, list[float]]], qnear: Sequence[float]
@@ -268,6 +321,53 @@ class Kinematics:
                 best_cost = cost
                 best = (branch, shifted)
         return best
+
+
+class _Best:
+    """The running answer of ``Kinematics.nearest_solution``: ``nearest``'s rule (least
+    squared distance after the 2 pi shifts; on a tie the earlier branch) over solutions
+    offered in any order."""
+
+    __slots__ = ("branch", "cost", "limit", "near", "shifted")
+
+    def __init__(self, near: list[float], limit: float) -> None:
+        self.near = near
+        self.limit = limit
+        self.cost = math.inf
+        self.branch: Branch | None = None
+        self.shifted: list[float] = []
+
+    def shift(self, angle: float, joint: int) -> float:
+        """``angle`` [rad] moved by 2 pi k next to the joint's ``qnear``, as ``nearest``."""
+        near = self.near[joint]
+        candidate = angle + TWO_PI * round((near - angle) / TWO_PI)
+        if candidate > self.limit:
+            candidate -= TWO_PI
+        elif candidate < -self.limit:
+            candidate += TWO_PI
+        return candidate
+
+    def term(self, angle: float, joint: int) -> float:
+        """One joint's share of the cost [rad^2]: no full cost is below it."""
+        return (self.shift(angle, joint) - self.near[joint]) ** 2
+
+    def loses(self, bound: float, prefix: tuple[int, ...]) -> bool:
+        """True if every branch starting with ``prefix`` with a cost >= ``bound`` loses."""
+        if self.branch is None or bound < self.cost:
+            return False
+        return bound > self.cost or prefix > self.branch[: len(prefix)]
+
+    def offer(self, branch: Branch, q: list[float]) -> None:
+        """Take ``q`` of ``branch`` if it beats the best so far."""
+        shifted = []
+        cost = 0.0
+        for joint, angle in enumerate(q):
+            candidate = self.shift(angle, joint)
+            shifted.append(candidate)
+            cost += (candidate - self.near[joint]) ** 2
+        if cost < self.cost or (cost == self.cost and self.branch is not None
+                                and branch < self.branch):  # fmt: skip
+            self.cost, self.branch, self.shifted = cost, branch, shifted
 
 
 def rigid_inverse(matrix: np.ndarray) -> np.ndarray:
