@@ -48,21 +48,32 @@ def matrix_to_rotvec(m: Matrix) -> list[float]:
     # Large angles: the antisymmetric part shrinks towards pi; take the axis from the
     # symmetric part, (R + R^T) / 2 - cos(angle) I = (1 - cos(angle)) a a^T, and its
     # sign from w (sin(angle) >= 0, so a . w >= 0).
+    # Written out (the same operations in the same order as the loop form over i, j,
+    # including its "- 0.0" off the diagonal): a third of the time, the same bits.
     scale = 1.0 - cos_angle
-    outer = [
-        [((m[i][j] + m[j][i]) / 2.0 - (cos_angle if i == j else 0.0)) / scale for j in range(3)]
-        for i in range(3)
-    ]
-    i = max(range(3), key=lambda k: outer[k][k])
-    axis = [0.0, 0.0, 0.0]
-    axis[i] = math.sqrt(max(outer[i][i], 0.0))
-    for j in range(3):
-        if j != i:
-            axis[j] = outer[i][j] / axis[i]
-    if axis[0] * wx + axis[1] * wy + axis[2] * wz < 0.0:
-        axis = [-a for a in axis]
-    norm = math.sqrt(sum(a * a for a in axis))
-    return [a / norm * angle for a in axis]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    d0 = ((m00 + m00) / 2.0 - cos_angle) / scale
+    d1 = ((m11 + m11) / 2.0 - cos_angle) / scale
+    d2 = ((m22 + m22) / 2.0 - cos_angle) / scale
+    # The largest diagonal element, the first of equals (as max() picks).
+    if d1 > d0:
+        i, largest = (2, d2) if d2 > d1 else (1, d1)
+    else:
+        i, largest = (2, d2) if d2 > d0 else (0, d0)
+    pivot = math.sqrt(max(largest, 0.0))
+    if i == 0:
+        row = ((m01 + m10) / 2.0 - 0.0) / scale, ((m02 + m20) / 2.0 - 0.0) / scale
+        a0, a1, a2 = pivot, row[0] / pivot, row[1] / pivot
+    elif i == 1:
+        row = ((m10 + m01) / 2.0 - 0.0) / scale, ((m12 + m21) / 2.0 - 0.0) / scale
+        a0, a1, a2 = row[0] / pivot, pivot, row[1] / pivot
+    else:
+        row = ((m20 + m02) / 2.0 - 0.0) / scale, ((m21 + m12) / 2.0 - 0.0) / scale
+        a0, a1, a2 = row[0] / pivot, row[1] / pivot, pivot
+    if a0 * wx + a1 * wy + a2 * wz < 0.0:
+        a0, a1, a2 = -a0, -a1, -a2
+    norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    return [a0 / norm * angle, a1 / norm * angle, a2 / norm * angle]
 
 
 def matmul(a: Matrix, b: Matrix) -> Matrix:
@@ -128,16 +139,31 @@ def pose_dist(a: list[float], b: list[float]) -> float:
     return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b, strict=True)))
 
 
+#: The last ``interpolate_pose`` orientations and what depends on them alone:
+#: ``(rotations of a and b, R_a, relative rotation vector or None)``.
+_last_orientations: list = [None, None, None]
+
+
 def interpolate_pose(a: list[float], b: list[float], alpha: float) -> list[float]:
     """Linear in position, geodesic in rotation: ``alpha`` 0 gives ``a``, 1 gives ``b``."""
-    ra = rotvec_to_matrix(*a[3:])
-    if a[3:] == b[3:]:
+    # A path asks with the same two orientations every step: their rotation and the
+    # relative rotation are kept (not for zeros, whose sign changes bits; nor NaN).
+    key = (a[3], a[4], a[5], b[3], b[4], b[5])
+    kept = _last_orientations
+    if key == kept[0] and 0.0 not in key:
+        ra, relative = kept[1], kept[2]
+    else:
+        ra = rotvec_to_matrix(*a[3:])
+        relative = None
+        if a[3:] != b[3:]:
+            rb = rotvec_to_matrix(*b[3:])
+            relative = matrix_to_rotvec(matmul(transpose(ra), rb))
+        kept[0], kept[1], kept[2] = key, ra, relative
+    if relative is None:
         # One orientation (every straight tool path): the geodesic stands still. The
         # general formula gives the same rotation up to the last bits of R^T R.
         position = [a[i] + alpha * (b[i] - a[i]) for i in range(3)]
         return position + matrix_to_rotvec(ra)
-    rb = rotvec_to_matrix(*b[3:])
-    relative = matrix_to_rotvec(matmul(transpose(ra), rb))
     step = rotvec_to_matrix(*(alpha * w for w in relative))
     position = [a[i] + alpha * (b[i] - a[i]) for i in range(3)]
     return position + matrix_to_rotvec(matmul(ra, step))
