@@ -48,6 +48,9 @@ MAX_LENGTH = 100.0
 #: than that the caches are cold again by the time the request comes.
 MAX_PREWARM_LEAD = 0.010
 
+#: Longest busy poll accepted [s]: a robot slower than this gains nothing from it.
+MAX_BUSY_POLL = 0.1
+
 SENSOR_SOURCES: tuple[str, ...] = ("none", "stream", "playback")
 PLAYBACK_CLOCKS: tuple[str, ...] = ("controller", "wall")
 STREAM_CLOCKS: tuple[str, ...] = ("wall", "controller")
@@ -242,6 +245,9 @@ class NetworkConfig:
     #: A throwaway cycle this long before a session's next expected request, when the
     #: device has been idle, so the request finds the caches warm [s]; 0 = off.
     prewarm_lead: float = 0.003
+    #: After each event the daemon polls its sockets this long before it sleeps [s]; 0 =
+    #: off. For robots faster than 1 / busy_poll (a 500 Hz e-Series frame); costs a core.
+    busy_poll: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -647,6 +653,9 @@ class _Reader:
                 "network.prewarm_lead",
                 0.0,
                 MAX_PREWARM_LEAD,
+            ),
+            busy_poll=self.number(
+                raw.get("busy_poll", d.busy_poll), "network.busy_poll", 0.0, MAX_BUSY_POLL
             ),
         )
 

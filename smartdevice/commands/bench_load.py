@@ -29,7 +29,7 @@ from pathlib import Path
 from protocol import ascii
 from protocol.fields import Flags
 from protocol.messages import Hello, Request
-from smartdevice.config import MAX_PREWARM_LEAD, NetworkConfig
+from smartdevice.config import MAX_BUSY_POLL, MAX_PREWARM_LEAD, NetworkConfig
 
 #: Longest wait for the daemon to announce its port [s] (it builds the arm model first).
 STARTUP_TIMEOUT = 30.0
@@ -64,6 +64,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default=DEFAULT_PREWARM_LEAD,
         help="the daemon's network.prewarm_lead [s] (0 = off; default %(default)s)",
     )
+    parser.add_argument(
+        "--busy-poll",
+        type=float,
+        default=0.0,
+        help="the daemon's network.busy_poll [s] (default 0: off)",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON only")
     parser.set_defaults(func=run)
     return parser
@@ -94,10 +100,11 @@ def write_scenario(
     humans: int,
     clients: int,
     prewarm_lead: float = DEFAULT_PREWARM_LEAD,
+    busy_poll: float = 0.0,
 ) -> Path:
     """A playback file (30 Hz frames) and a cell file using it; returns the cell file.
 
-    ``prewarm_lead`` [s] is the daemon's ``network.prewarm_lead``.
+    ``prewarm_lead`` and ``busy_poll`` [s] are the daemon's ``network`` settings.
     """
     frames = [
         {"t": k / 30.0, "humans": [_human(i, k / 30.0) for i in range(humans)]}
@@ -108,7 +115,7 @@ def write_scenario(
         "sensor:\n  source: playback\n  playback_file: scenario.json\n"
         "  playback_clock: controller\n  staleness_timeout: 0.2\n"
         f"network:\n  host: 127.0.0.1\n  port: 0\n  max_clients: {clients}\n"
-        f"  idle_timeout: 3.0\n  prewarm_lead: {prewarm_lead!r}\n"
+        f"  idle_timeout: 3.0\n  prewarm_lead: {prewarm_lead!r}\n  busy_poll: {busy_poll!r}\n"
     )
     path = folder / "cell.yaml"
     path.write_text(cell, encoding="utf-8")
@@ -291,9 +298,17 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.prewarm_lead <= MAX_PREWARM_LEAD:
         print(f"bench load: --prewarm-lead must be in [0, {MAX_PREWARM_LEAD}] s", file=sys.stderr)
         return 2
+    if not 0.0 <= args.busy_poll <= MAX_BUSY_POLL:
+        print(f"bench load: --busy-poll must be in [0, {MAX_BUSY_POLL}] s", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory(prefix="smartdevice-bench-") as folder:
         cell = write_scenario(
-            Path(folder), args.seconds, args.humans, args.controllers + 4, args.prewarm_lead
+            Path(folder),
+            args.seconds,
+            args.humans,
+            args.controllers + 4,
+            args.prewarm_lead,
+            args.busy_poll,
         )
         process, port = start_daemon(cell, args.workers)
         try:
@@ -307,6 +322,7 @@ def run(args: argparse.Namespace) -> int:
     result["humans"] = args.humans
     result["workers"] = args.workers
     result["prewarm_lead_s"] = args.prewarm_lead
+    result["busy_poll_s"] = args.busy_poll
     if args.json:
         print(json.dumps(result))
     else:

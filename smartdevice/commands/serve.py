@@ -28,6 +28,7 @@ import sys
 from smartdevice.config import load_config
 from smartdevice.device import Device
 from smartdevice.errors import SmartDeviceError
+from smartdevice.eventloop import new_event_loop
 from smartdevice.recording import Recorder, config_text_of
 from smartdevice.server import DeviceServer, ServerError
 
@@ -89,13 +90,20 @@ async def serve(args: argparse.Namespace, ready: multiprocessing.Queue | None = 
     await server.serve_until_signalled()
 
 
+def _run_loop(args: argparse.Namespace, ready: multiprocessing.Queue | None = None) -> None:
+    """``serve`` on the event loop the cell file asks for (``network.busy_poll``)."""
+    busy_poll = load_config(args.config).network.busy_poll
+    with asyncio.Runner(loop_factory=lambda: new_event_loop(busy_poll)) as runner:
+        runner.run(serve(args, ready))
+
+
 def _worker(args: argparse.Namespace, ready: multiprocessing.Queue, log_level: int) -> None:
     """One worker process of ``--workers N`` (spawned: imports and builds its own core)."""
     logging.basicConfig(
         level=log_level, format="%(asctime)s %(levelname)s %(processName)s %(name)s: %(message)s"
     )
     try:
-        asyncio.run(serve(args, ready))
+        _run_loop(args, ready)
     except (SmartDeviceError, ServerError) as error:
         ready.put(str(error))
 
@@ -159,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.workers > 1:
             return _run_workers(args)
-        asyncio.run(serve(args))
+        _run_loop(args)
     except (SmartDeviceError, ServerError) as error:
         print(f"smartdevice serve: {error}", file=sys.stderr)
         return 1

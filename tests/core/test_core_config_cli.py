@@ -50,6 +50,7 @@ def test_default_cell_is_the_paper_like_ur5():
         ("network: {prewarm_lead: -0.001}", "network.prewarm_lead", "outside [0.0, 0.01]"),
         ("network: {prewarm_lead: 0.05}", "network.prewarm_lead", "outside [0.0, 0.01]"),
         ("network: {prewarm_lead: yes}", "network.prewarm_lead", "expected a number"),
+        ("network: {busy_poll: 1}", "network.busy_poll", "outside [0.0, 0.1]"),
         ("network: {allowlist: [10.0.0.0/33]}", "network.allowlist[0]", "CIDR"),
         ("sensor: {source: playback}", "sensor.playback_file", "needs a file"),
         ("arm: {model: urdf}", "arm.urdf", "needs the URDF"),

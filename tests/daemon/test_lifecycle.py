@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import msgpack
+import pytest
 from daemon_helpers import AsciiRobot, BinaryPeer, human, request_line, running
 
 from protocol import binary
@@ -25,10 +26,12 @@ from smartdevice.recording import read_records
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_sigterm_with_connected_clients_exits_cleanly(tmp_path):
+@pytest.mark.parametrize("busy_poll", [0.0, 0.005])
+def test_sigterm_with_connected_clients_exits_cleanly(tmp_path, busy_poll):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    (tmp_path / "cell.yaml").write_text(f"network: {{busy_poll: {busy_poll}}}\n")
     process = subprocess.Popen(
-        [sys.executable, "-m", "smartdevice", "serve", "--port", "0"],
+        [sys.executable, "-m", "smartdevice", "serve", "--port", "0", "--config", "cell.yaml"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
     )  # fmt: skip
     try:

@@ -1,0 +1,48 @@
+"""The daemon's event loop: asyncio's own, or one whose selector busy-polls.
+
+An idle virtual CPU halts, and the next packet then waits for the host to run it
+again and finds its caches cold: on the 2-vCPU development VM that is a few hundred
+microseconds per request at 500 Hz. With ``network.busy_poll`` the selector polls the
+sockets (``select`` with timeout 0) for that long after the last event before it
+blocks, so requests that come faster than that never find the daemon asleep. It costs
+a core's time while they come; requests further apart than ``busy_poll`` cost only
+``busy_poll`` each.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import selectors
+import time
+
+
+class BusyPollSelector(selectors.DefaultSelector):  # type: ignore[misc,valid-type]
+    """The platform's default selector, polling for up to ``busy_poll`` [s] before it blocks."""
+
+    def __init__(self, busy_poll: float) -> None:
+        super().__init__()
+        self.busy_poll = busy_poll  # [s]
+
+    def select(self, timeout: float | None = None) -> list:
+        """As ``selectors.BaseSelector.select``: events, or [] when ``timeout`` [s] ran out."""
+        if timeout is not None and timeout <= 0.0:
+            return super().select(timeout)
+        start = time.monotonic()
+        budget = self.busy_poll if timeout is None else min(self.busy_poll, timeout)
+        while True:
+            events = super().select(0)
+            if events:
+                return events
+            spent = time.monotonic() - start
+            if spent >= budget:
+                break
+        if timeout is None:
+            return super().select(None)
+        return super().select(max(0.0, timeout - spent))
+
+
+def new_event_loop(busy_poll: float = 0.0) -> asyncio.AbstractEventLoop:
+    """asyncio's default loop, or (``busy_poll`` > 0 [s]) a busy-polling selector loop."""
+    if busy_poll <= 0.0:
+        return asyncio.new_event_loop()
+    return asyncio.SelectorEventLoop(BusyPollSelector(busy_poll))
