@@ -249,7 +249,13 @@ def as_vector(value, what: str, length: int | None = None) -> list[float]:
         raise ValueProblem(f"{what} must be a list, not {type_name(value)}")
     if length is not None and len(value) != length:
         raise ValueProblem(f"{what} must have {length} elements, not {len(value)}")
+    if set(map(type, value)) == _FLOATS_ONLY:
+        return list(value)  # what as_number gives element by element, in one pass
     return [as_number(x, what) for x in value]
+
+
+#: The element types of a list of floats only (as_vector's fast path).
+_FLOATS_ONLY = {float}
 
 
 def as_pose(value, what: str) -> list[float]:

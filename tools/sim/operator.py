@@ -619,6 +619,7 @@ class Operator:
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._rest_arrays: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         # Per human: ((intrusion, palm [m], lean [rad]), capsules) of the last moving pose.
+        self._owner_rows: dict[int, np.ndarray] = {}
         self._pose_cache: dict[int, tuple[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
         # Everybody at rest: one set of capsules serves every such step.
         self._rest_cache: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -663,7 +664,7 @@ class Operator:
             starts.append(a)
             ends.append(b)
             radii.append(r)
-            owners.append(np.full(len(r), human.id))
+            owners.append(self._owners(human.id, len(r)))
         if not self.humans:
             empty = np.zeros((0, 3))
             self._cache = (empty, empty, np.zeros(0), np.zeros(0, dtype=int))
@@ -680,6 +681,15 @@ class Operator:
         if not moving:
             self._rest_cache = self._cache
         return self._cache
+
+    def _owners(self, human_id: int, count: int) -> np.ndarray:
+        """``count`` copies of ``human_id`` (kept: a human's capsule count is fixed)."""
+        owners = self._owner_rows.get(human_id)
+        if owners is None or len(owners) != count:
+            owners = np.full(count, human_id)
+            owners.flags.writeable = False  # shared by every step's result
+            self._owner_rows[human_id] = owners
+        return owners
 
     def _human_capsules(
         self, human: HumanSim, t: float
