@@ -182,9 +182,12 @@ class RowBuilder:
                 groups.append([point])
         self.row_points = np.array([g[0] for g in groups])
         self.point_capsules = tuple(tuple(p // 2 for p in g) for g in groups)
-        order = [p for g in groups for p in g]
-        self._order_capsules = np.array(order) // 2
-        self._group_starts = np.cumsum([0] + [len(g) for g in groups[:-1]])
+        # The capsules of each row point, padded with its first one: (E, widest group).
+        # Groups are 1 or 2 capsules on a serial arm (two links meet at a joint axis).
+        widest = max((len(g) for g in groups), default=1)
+        self._point_capsule_columns = np.array(
+            [[p // 2 for p in g] + [g[0] // 2] * (widest - len(g)) for g in groups], dtype=np.intp
+        ).reshape(-1, widest)
 
     def build(self, q: np.ndarray, kin: Kinematics, occupancy: Occupancy) -> Rows:
         """Rows at joint position ``q`` [rad] with kinematics ``kin`` and ``occupancy``."""
@@ -200,9 +203,12 @@ class RowBuilder:
             distance -= occupancy.radius[:, None] + DISTANCE_MARGIN
             distance -= self.capsule_radius
             clearance = np.maximum(distance, 0.0)
-            d_point = np.minimum.reduceat(
-                clearance[:, self._order_capsules], self._group_starts, axis=1
-            )
+            # Functions used elsewhere in the cycle rather than a reduceat of its own:
+            # each distinct numpy function costs ~10 us on the first call after an idle.
+            columns = self._point_capsule_columns
+            d_point = clearance[:, columns[:, 0]]
+            for k in range(1, columns.shape[1]):
+                np.minimum(d_point, clearance[:, columns[:, k]], out=d_point)
         else:
             clearance = np.empty((0, self._ncap))
             d_point = np.empty((0, self.row_points.size))
@@ -233,7 +239,8 @@ class RowBuilder:
         if self.reach_radius is not None:
             radial = kin.tcp_position - self.reach_centre
             a_dense[row] = 2.0 * (radial @ kin.tcp_jacobian[0:3])
-            b_dense[row] = self.reach_radius**2 - float(radial @ radial)
+            rx, ry, rz = radial.tolist()
+            b_dense[row] = self.reach_radius**2 - (rx * rx + ry * ry + rz * rz)
         np.maximum(b_dense, 0.0, out=b_dense)
         return Rows(
             delta_t=self.delta_t,

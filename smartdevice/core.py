@@ -136,7 +136,9 @@ class AvoidanceCore:
         target = self._vector(x_trg, "x_trg", 6, MAX_TARGET_COORDINATE)
         speed = self._scalar(speed, "speed", MAX_SPEED)
         self._scalar(accel, "accel", MAX_ACCELERATION)
-        if isinstance(humans, Human) or not isinstance(humans, Sequence):
+        if type(humans) is not tuple and (
+            isinstance(humans, Human) or not isinstance(humans, Sequence)
+        ):
             raise InputError("humans", f"expected a sequence of Human, got {humans!r}")
         if len(humans) > MAX_HUMANS:
             # Rows grow with every human: the cycle's time is bounded by this.
@@ -186,7 +188,7 @@ class AvoidanceCore:
                 inverse = self._base.inverse()
                 rotation = inverse.rotation @ rotation
                 points = tuple(inverse.act(w) for w in points)
-            orientation = tuple(float(v) for v in pin.log3(rotation))
+            orientation = tuple(pin.log3(rotation).tolist())
             waypoints = tuple(tuple(float(v) for v in w) + orientation for w in points)
         state = _CycleState(q_arr, kin, occupancy, rows, qd_nom, directions, psi, dodge)
         return CycleResult(

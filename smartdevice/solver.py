@@ -201,7 +201,8 @@ def nominal_velocity(
     the damped pseudo-inverse of the 6 x n TCP Jacobian. Zero at the target.
     """
     error = target_position - tcp_position
-    length = math.sqrt(float(error @ error))
+    ex, ey, ez = error.tolist()
+    length = math.sqrt(ex * ex + ey * ey + ez * ez)
     if length < TARGET_TOLERANCE:
         return np.zeros(tcp_jacobian.shape[1])
     twist = np.empty(6)
