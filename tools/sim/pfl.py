@@ -110,7 +110,9 @@ class ContactMonitor:
         self._window = 0  # counts reset_window() calls
         self._evaluated_window = -1
         # The skip of check_joints (see there): [m per rad] per joint, and what the last
-        # broad phase saw (joints [rad], body ends [m], its smallest sphere bound [m]).
+        # broad phase saw (joints [rad], body ends [m], a lower bound of the distance [m]).
+        # skipped_steps counts the skips; skip_enabled goes False once last_distance is
+        # read.
         self._lever_arms = None if lever_arms is None else [float(x) for x in lever_arms]
         self.skip_enabled = self._lever_arms is not None
         self.skipped_steps = 0
