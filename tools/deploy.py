@@ -22,11 +22,10 @@ Works against a real controller and the fake one (``python -m tools.fakeur serve
 from __future__ import annotations
 
 import argparse
-import select
-import socket
+import asyncio
+import contextlib
 import struct
 import sys
-import time
 from dataclasses import dataclass
 
 from tools.urclients import (
@@ -50,6 +49,12 @@ START_TIMEOUT = 10.0
 
 #: How long ``--power-on`` waits for RUNNING [s] (a real arm boots in ~30 s).
 POWER_ON_TIMEOUT = 60.0
+
+#: How often the dashboard is asked whether the program runs yet [s].
+START_POLL = 0.02
+
+#: How long closing the primary-port watch may take [s] (it has nothing left to send).
+WATCH_CLOSE_TIMEOUT = 1.0
 
 #: Name of the program the wrapper defines around bare statements.
 WRAPPER_NAME = "deployed_program"
@@ -123,33 +128,55 @@ def check(text: str, path: str) -> None:
 
 
 class PrimaryWatcher:
-    """Reads the primary port without blocking and keeps the runtime exceptions."""
+    """Reads the primary port in a task and keeps the runtime exceptions it reports.
 
-    def __init__(self, host: str, port: int, timeout: float) -> None:
-        self.sock = socket.create_connection((host, port), timeout=timeout)
-        self.buffer = b""
+    ``await PrimaryWatcher.open(host, port, connect_timeout)`` connects (within that [s]) and
+    starts the reader; ``errors`` grows as messages arrive; ``await close()`` stops it.
+    """
+
+    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self.reader, self.writer = reader, writer
         self.errors: list[str] = []
+        self.task = asyncio.create_task(self._read_messages())
 
-    def poll(self) -> None:
-        """Read what has arrived and parse complete messages."""
-        while select.select([self.sock], [], [], 0)[0]:
-            chunk = self.sock.recv(65536)
-            if not chunk:
-                break
-            self.buffer += chunk
-        while len(self.buffer) >= 5:
-            size, kind = struct.unpack_from(">iB", self.buffer)
-            if size < 5 or len(self.buffer) < size:
-                break
-            body, self.buffer = self.buffer[5:size], self.buffer[size:]
-            if kind == _ROBOT_MESSAGE and len(body) >= 10 and body[9] == _RUNTIME_EXCEPTION:
-                line, col = struct.unpack_from(">ii", body, 10)
-                text = body[18:].decode("utf-8", "replace")
-                self.errors.append(f"line {line}, column {col}: {text}")
+    @classmethod
+    async def open(cls, host: str, port: int, connect_timeout: float) -> PrimaryWatcher:
+        """Connect to the primary port and start reading."""
+        where = f"primary port {host}:{port}"
+        try:
+            reader, writer = await asyncio.wait_for(
+                asyncio.open_connection(host, port), connect_timeout
+            )
+        except TimeoutError:
+            raise URClientError(
+                f"{where}: cannot connect: no answer within {connect_timeout} s"
+            ) from None
+        except OSError as error:
+            raise URClientError(f"{where}: cannot connect: {error}") from None
+        return cls(reader, writer)
 
-    def close(self) -> None:
-        """Close the connection."""
-        self.sock.close()
+    async def _read_messages(self) -> None:
+        # Reads until the controller closes, or a size below the header (nothing after it
+        # can be framed); deploy's own deadline bounds the wait, so no read timeout here.
+        with contextlib.suppress(asyncio.IncompleteReadError, OSError):
+            while True:
+                size, kind = struct.unpack(">iB", await self.reader.readexactly(5))
+                if size < 5:
+                    return
+                body = await self.reader.readexactly(size - 5)
+                if kind == _ROBOT_MESSAGE and len(body) >= 18 and body[9] == _RUNTIME_EXCEPTION:
+                    line, col = struct.unpack_from(">ii", body, 10)
+                    text = body[18:].decode("utf-8", "replace")
+                    self.errors.append(f"line {line}, column {col}: {text}")
+
+    async def close(self) -> None:
+        """Stop reading and close the connection."""
+        self.task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await self.task
+        self.writer.close()
+        with contextlib.suppress(OSError, TimeoutError):
+            await asyncio.wait_for(self.writer.wait_closed(), WATCH_CLOSE_TIMEOUT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,19 +193,23 @@ class RobotPorts:
         return cls(DASHBOARD_PORT + offset, PRIMARY_PORT + offset, SECONDARY_PORT + offset)
 
 
-def deploy(
+async def deploy(
     text: str,
     host: str,
     *,
     ports: RobotPorts | None = None,
     power_on: bool = False,
-    timeout: float = START_TIMEOUT,
+    timeout: float = START_TIMEOUT,  # noqa: ASYNC109 (the error says which step timed out)
     log=print,
 ) -> str:
-    """Send the prepared program ``text`` and wait until it runs; its programState."""
+    """Send the prepared program ``text`` and wait until it runs; its programState.
+
+    ``timeout`` [s] bounds the stop of a running program and the start of this one.
+    """
     ports = ports or RobotPorts()
-    with DashboardConnection(host, ports.dashboard) as dashboard:
-        mode = dashboard.command("robotmode")
+    loop = asyncio.get_running_loop()
+    async with DashboardConnection(host, ports.dashboard) as dashboard:
+        mode = await dashboard.command("robotmode")
         if mode != "Robotmode: RUNNING":
             if not power_on:
                 raise DeployError(
@@ -186,32 +217,33 @@ def deploy(
                     "on the pendant, or pass --power-on"
                 )
             log(f"{mode}: powering on and releasing the brakes")
-            dashboard.command("power on")
-            dashboard.command("brake release")
-            dashboard.wait_for("robotmode", lambda r: r == "Robotmode: RUNNING", POWER_ON_TIMEOUT)
-        remote = dashboard.command("is in remote control")
+            await dashboard.command("power on")
+            await dashboard.command("brake release")
+            await dashboard.wait_for(
+                "robotmode", lambda r: r == "Robotmode: RUNNING", POWER_ON_TIMEOUT
+            )
+        remote = await dashboard.command("is in remote control")
         if remote.strip().lower() == "false":
             raise DeployError("the robot is in local control: switch the pendant to remote")
-        if dashboard.command("running") == "Program running: true":
+        if await dashboard.command("running") == "Program running: true":
             # Stop it first, so that `running` below speaks of the program we send.
-            log(f"stopping the running program ({dashboard.command('programState')})")
-            dashboard.command("stop")
-            dashboard.wait_for("running", lambda r: r == "Program running: false", timeout)
-        watcher = PrimaryWatcher(host, ports.primary, timeout)
+            log(f"stopping the running program ({await dashboard.command('programState')})")
+            await dashboard.command("stop")
+            await dashboard.wait_for("running", lambda r: r == "Program running: false", timeout)
+        watcher = await PrimaryWatcher.open(host, ports.primary, timeout)
         try:
-            send_script(host, text, ports.secondary)
-            deadline = time.monotonic() + timeout
+            await send_script(host, text, ports.secondary)
+            deadline = loop.time() + timeout
             while True:
-                watcher.poll()
                 if watcher.errors:
                     raise DeployError("the controller refused the program: " + watcher.errors[0])
-                if dashboard.command("running") == "Program running: true":
-                    return dashboard.command("programState")
-                if time.monotonic() >= deadline:
+                if await dashboard.command("running") == "Program running: true":
+                    return await dashboard.command("programState")
+                if loop.time() >= deadline:
                     raise DeployError(f"the program did not start within {timeout} s")
-                time.sleep(0.02)
+                await asyncio.sleep(START_POLL)
         finally:
-            watcher.close()
+            await watcher.close()
 
 
 def _override(text: str) -> tuple[str, str]:
@@ -262,17 +294,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.print:
             sys.stdout.write(text)
             return EXIT_OK
-        state = deploy(
-            text,
-            args.robot,
-            ports=RobotPorts(
-                args.dashboard_port or DASHBOARD_PORT + args.port_offset,
-                args.primary_port or PRIMARY_PORT + args.port_offset,
-                args.secondary_port or SECONDARY_PORT + args.port_offset,
-            ),
-            power_on=args.power_on,
-            timeout=args.timeout,
-            log=lambda line: print(line, file=sys.stderr),
+        state = asyncio.run(
+            deploy(
+                text,
+                args.robot,
+                ports=RobotPorts(
+                    args.dashboard_port or DASHBOARD_PORT + args.port_offset,
+                    args.primary_port or PRIMARY_PORT + args.port_offset,
+                    args.secondary_port or SECONDARY_PORT + args.port_offset,
+                ),
+                power_on=args.power_on,
+                timeout=args.timeout,
+                log=lambda line: print(line, file=sys.stderr),
+            )
         )
     except (DeployError, URClientError) as error:
         print(f"{args.file}: {error}", file=sys.stderr)

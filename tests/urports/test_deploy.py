@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import socket
 import struct
 import threading
-import time
 from collections.abc import Iterator
 
 import pytest
@@ -53,25 +51,26 @@ def device_server() -> Iterator[int]:
         thread.join(5)
 
 
-def text_messages(port: int, until: str, timeout: float) -> list[str]:
-    """Text robot messages on the primary port until one contains ``until``."""
+async def text_messages(port: int, until: str) -> list[str]:
+    """Text robot messages on the primary port until one contains ``until``.
+
+    Fails the test after ``CYCLE_TIMEOUT`` [s] naming what did come.
+    """
     texts: list[str] = []
-    buffer = b""
-    deadline = time.monotonic() + timeout
-    with socket.create_connection(("127.0.0.1", port), timeout=1.0) as sock:
-        while time.monotonic() < deadline:
-            with contextlib.suppress(TimeoutError):
-                buffer += sock.recv(65536)
-            while len(buffer) >= 5:
-                size, kind = struct.unpack_from(">iB", buffer)
-                if len(buffer) < size:
-                    break
-                body, buffer = buffer[5:size], buffer[size:]
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    try:
+        async with asyncio.timeout(CYCLE_TIMEOUT):
+            while True:
+                size, kind = struct.unpack(">iB", await reader.readexactly(5))
+                body = await reader.readexactly(size - 5)
                 if kind == 20 and body[9] == 0:
                     texts.append(body[10:].decode("utf-8", "replace"))
                     if until in texts[-1]:
                         return texts
-    pytest.fail(f"no {until!r} within {timeout} s; got {texts}")
+    except TimeoutError:
+        pytest.fail(f"no {until!r} within {CYCLE_TIMEOUT} s; got {texts}")
+    finally:
+        writer.close()
 
 
 def port_options(info: dict) -> list[str]:
@@ -146,9 +145,22 @@ def test_pick_and_place_runs_a_cycle_on_a_served_fake_ur_with_the_device():
             "--set", f"SD_PORT={device_port}",
         ]  # fmt: skip
         assert deploy.main(argv) == deploy.EXIT_OK
-        texts = text_messages(info["ports"]["primary"], "pnp: cycle 1", CYCLE_TIMEOUT)
+        texts = asyncio.run(text_messages(info["ports"]["primary"], "pnp: cycle 1"))
     assert "smartdevice: connected, protocol 1" in texts
     assert not [t for t in texts if "fault" in t or "aborted" in t], texts
+
+
+async def play_pick_and_place(ports: dict[str, int]) -> list[str]:
+    """Load and play pick_and_place on the dashboard; its text messages up to cycle 1."""
+    async with DashboardConnection("127.0.0.1", ports["dashboard"]) as dashboard:
+        assert await dashboard.command("load pick_and_place.script") == (
+            "Loading program: pick_and_place.script"
+        )
+        assert await dashboard.command("play") == "Starting program"
+        texts = await text_messages(ports["primary"], "pnp: cycle 1")
+        assert await dashboard.command("programState") == "PLAYING pick_and_place.script"
+        assert await dashboard.command("stop") == "Stopped"
+    return texts
 
 
 def test_served_with_an_installation_variable_the_dashboard_plays_pick_and_place():
@@ -158,13 +170,5 @@ def test_served_with_an_installation_variable_the_dashboard_plays_pick_and_place
         "--free-ports", "--fast", "--powered", "--programs", str(PICK_AND_PLACE.parent),
         "--set", f"SD_PORT={device_port}",
     ) as info:  # fmt: skip
-        ports = info["ports"]
-        with DashboardConnection("127.0.0.1", ports["dashboard"]) as dashboard:
-            assert dashboard.command("load pick_and_place.script") == (
-                "Loading program: pick_and_place.script"
-            )
-            assert dashboard.command("play") == "Starting program"
-            texts = text_messages(ports["primary"], "pnp: cycle 1", CYCLE_TIMEOUT)
-            assert dashboard.command("programState") == "PLAYING pick_and_place.script"
-            assert dashboard.command("stop") == "Stopped"
+        texts = asyncio.run(play_pick_and_place(info["ports"]))
     assert "smartdevice: connected, protocol 1" in texts

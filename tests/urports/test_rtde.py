@@ -213,24 +213,26 @@ def test_the_slider_slows_a_program_on_the_simulated_clock():
 
 
 def test_own_client_handshakes_in_both_versions_over_tcp():
-    with served("--free-ports", "--model", "UR5e", "--powered") as info:
-        port = info["ports"]["rtde"]
-        with RtdeClient("127.0.0.1", port) as client:
-            assert client.negotiate_protocol_version(2)
-            assert client.controller_version()[0] == 5
-            recipe = client.setup_outputs(["actual_q", "speed_scaling", "nothing"], 100.0)
+    async def scenario(port: int) -> None:
+        async with RtdeClient("127.0.0.1", port) as client:
+            assert await client.negotiate_protocol_version(2)
+            assert (await client.controller_version())[0] == 5
+            recipe = await client.setup_outputs(["actual_q", "speed_scaling", "nothing"], 100.0)
             assert recipe.recipe_id == 0 and recipe.types[-1] == "NOT_FOUND"
-            recipe = client.setup_outputs(["timestamp", "actual_q", "robot_mode"], 100.0)
+            recipe = await client.setup_outputs(["timestamp", "actual_q", "robot_mode"], 100.0)
             assert recipe.valid and recipe.recipe_id == 1
-            assert client.start()
-            first, second = client.receive(), client.receive()
+            assert await client.start()
+            first, second = await client.receive(), await client.receive()
             assert second["timestamp"] > first["timestamp"]
             np.testing.assert_allclose(first["actual_q"], SimArm("UR5e").actual_q())
             assert first["robot_mode"] == 7
-            assert client.pause()
-        with RtdeClient("127.0.0.1", port) as client:
-            assert client.negotiate_protocol_version(1)
-            recipe = client.setup_outputs(["runtime_state", "safety_mode"])
+            assert await client.pause()
+        async with RtdeClient("127.0.0.1", port) as client:
+            assert await client.negotiate_protocol_version(1)
+            recipe = await client.setup_outputs(["runtime_state", "safety_mode"])
             assert recipe.types == ("UINT32", "INT32")
-            assert client.start()
-            assert client.receive() == {"recipe_id": 1, "runtime_state": 1, "safety_mode": 1}
+            assert await client.start()
+            assert await client.receive() == {"recipe_id": 1, "runtime_state": 1, "safety_mode": 1}
+
+    with served("--free-ports", "--model", "UR5e", "--powered") as info:
+        asyncio.run(scenario(info["ports"]["rtde"]))

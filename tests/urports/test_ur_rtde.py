@@ -6,6 +6,7 @@ ports at a random loopback address and the test is skipped if they are taken the
 
 from __future__ import annotations
 
+import asyncio
 import time
 
 import numpy as np
@@ -40,6 +41,23 @@ def wait_until(read, accept, what: str):
         time.sleep(0.02)
 
 
+async def set_speed_slider(host: str, fraction: float, receive) -> None:
+    """Set the slider with our RTDE client; return once ``receive`` (ur_rtde) reports it."""
+    async with RtdeClient(host) as slider:
+        assert await slider.negotiate_protocol_version(2)
+        inputs = await slider.setup_inputs(["speed_slider_mask", "speed_slider_fraction"])
+        assert inputs.valid, inputs
+        assert await slider.start()
+        await slider.send_inputs(inputs, [1, fraction])
+        deadline = time.monotonic() + WAIT
+        # ur_rtde's getters read its own cached package: quick calls, fine in a coroutine.
+        while abs(receive.getSpeedScaling() - fraction) > 1e-9:
+            if time.monotonic() > deadline:
+                pytest.fail(f"speed_scaling: still {receive.getSpeedScaling()} after {WAIT} s")
+            await asyncio.sleep(0.02)
+        np.testing.assert_allclose(receive.getTargetSpeedFraction(), fraction)
+
+
 def test_ur_rtde_reads_the_simulated_arm_and_its_dashboard_runs_programs(programs):
     host = loopback_address()
     with served("--host", host, "--powered", "--programs", str(programs)) as info:
@@ -47,7 +65,7 @@ def test_ur_rtde_reads_the_simulated_arm_and_its_dashboard_runs_programs(program
         receive = rtde_receive.RTDEReceiveInterface(host)
         try:
             wait_until(receive.getTimestamp, lambda t: t > 0.0, "first data package")
-            send_script(host, f"def go():\n  movej({TARGET_Q}, a=3.0, v=3.0)\nend\n")
+            asyncio.run(send_script(host, f"def go():\n  movej({TARGET_Q}, a=3.0, v=3.0)\nend\n"))
             q = wait_until(
                 receive.getActualQ,
                 lambda q: np.allclose(q, TARGET_Q, atol=1e-9),
@@ -86,13 +104,6 @@ def test_ur_rtde_reads_the_simulated_arm_and_its_dashboard_runs_programs(program
                 dashboard.disconnect()
 
             # The speed slider, set by an RTDE client as UR allows, shows in ur_rtde's view.
-            with RtdeClient(host) as slider:
-                assert slider.negotiate_protocol_version(2)
-                inputs = slider.setup_inputs(["speed_slider_mask", "speed_slider_fraction"])
-                assert inputs.valid, inputs
-                assert slider.start()
-                slider.send_inputs(inputs, [1, 0.4])
-                wait_until(receive.getSpeedScaling, lambda s: abs(s - 0.4) < 1e-9, "speed_scaling")
-                np.testing.assert_allclose(receive.getTargetSpeedFraction(), 0.4)
+            asyncio.run(set_speed_slider(host, 0.4, receive))
         finally:
             receive.disconnect()
