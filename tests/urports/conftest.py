@@ -1,7 +1,9 @@
-"""A fake UR served by ``python -m tools.fakeur serve`` in a child process.
+"""Fake URs for the port tests: served in a child process, or in the test's own loop.
 
 ur_rtde's calls block without releasing Python's GIL, so a fake UR in the test's own
-process could never answer them: the fake runs as the command users run.
+process could never answer them: for ur_rtde (and ``tools.deploy``'s ``main``, which
+runs its own event loop) the fake runs as the command users run, ``served(...)``. Our
+asyncio clients can share the test's loop with ``fake_ur(...)``.
 """
 
 from __future__ import annotations
@@ -12,10 +14,14 @@ import os
 import random
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 
 import pytest
+
+from tools.fakeur.ports import UrPorts
+from tools.fakeur.robot import FakeRobot
+from tools.sim import SimArm
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -53,6 +59,22 @@ def served(*options: str) -> Iterator[dict]:
         except subprocess.TimeoutExpired:
             child.kill()
             child.wait()
+
+
+@contextlib.asynccontextmanager
+async def fake_ur(
+    programs: Path | None = None, powered: bool = False, fast: bool = True
+) -> AsyncIterator[tuple[FakeRobot, dict[str, int]]]:
+    """A UR5 fake on free loopback ports in the running loop: (robot, {port name: port})."""
+    robot = FakeRobot(
+        SimArm("UR5"), "UR5", realtime=not fast, programs_dir=programs, powered=powered
+    )
+    ports = UrPorts(robot, "127.0.0.1", free_ports=True)
+    await ports.start()
+    try:
+        yield robot, ports.ports
+    finally:
+        await ports.close()
 
 
 def loopback_address() -> str:

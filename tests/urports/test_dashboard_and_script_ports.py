@@ -3,32 +3,15 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import struct
-from pathlib import Path
 
 import numpy as np
 
-from tools.fakeur.ports import UrPorts
+from tests.urports.conftest import fake_ur
 from tools.fakeur.ports.dashboard import GREETING
 from tools.fakeur.ports.primary import ScriptAssembler
-from tools.fakeur.robot import FakeRobot
-from tools.sim import SimArm
 
 TIMEOUT = 10.0  # [s] any single read; a failing test fails instead of hanging
-
-
-@contextlib.asynccontextmanager
-async def fake_ur(programs: Path | None = None, powered: bool = False, fast: bool = True):
-    robot = FakeRobot(
-        SimArm("UR5"), "UR5", realtime=not fast, programs_dir=programs, powered=powered
-    )
-    ports = UrPorts(robot, "127.0.0.1", free_ports=True)
-    await ports.start()
-    try:
-        yield robot, ports.ports
-    finally:
-        await ports.close()
 
 
 class Dashboard:
