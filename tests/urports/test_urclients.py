@@ -160,7 +160,7 @@ def test_dashboard_commands_wait_for_and_a_wait_that_never_comes(programs):
 
 
 def test_send_script_runs_the_whole_text_on_the_secondary_port():
-    # ~120 kB: more than one 64 KiB read of the server, so that the linger has unread bytes to save.
+    # ~120 kB, more than one 64 KiB read of the server: all of it must arrive, not a prefix.
     padding = "".join(f"  x{i} = {i}\n" for i in range(8000))
     script = f'def long_one():\n{padding}  textmsg("long_one: done")\nend\n'
 
