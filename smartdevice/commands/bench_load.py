@@ -10,6 +10,11 @@ forms, each answer read as one tuple), starting at evenly spread phases. The RTT
 cycle is from just before the request is written to the reply's arrival; a reply later
 than one period is late. Prints ``{"controllers", "rate_hz", "replies", "late_replies",
 "p50_rtt_us", "p99_rtt_us", "max_rtt_us", ...}``.
+
+``--prewarm-lead`` and ``--busy-poll`` set the daemon's ``network`` settings of the same
+names; ``--client-busy-poll`` makes the controllers' own loop poll instead of sleeping
+while they wait, as a real-time controller would (this VM's wake-up from idle is then
+not counted in the RTT; the figures say which was used).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from protocol import ascii
 from protocol.fields import Flags
 from protocol.messages import Hello, Request
 from smartdevice.config import MAX_BUSY_POLL, MAX_PREWARM_LEAD, NetworkConfig
+from smartdevice.eventloop import new_event_loop
 
 #: Longest wait for the daemon to announce its port [s] (it builds the arm model first).
 STARTUP_TIMEOUT = 30.0
@@ -69,6 +75,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         type=float,
         default=0.0,
         help="the daemon's network.busy_poll [s] (default 0: off)",
+    )
+    parser.add_argument(
+        "--client-busy-poll",
+        type=float,
+        default=0.0,
+        help="the controllers' loop busy-polls this long [s], as a real-time controller "
+        "does instead of sleeping between its send and the reply (default 0: off)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON only")
     parser.set_defaults(func=run)
@@ -298,8 +311,10 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.prewarm_lead <= MAX_PREWARM_LEAD:
         print(f"bench load: --prewarm-lead must be in [0, {MAX_PREWARM_LEAD}] s", file=sys.stderr)
         return 2
-    if not 0.0 <= args.busy_poll <= MAX_BUSY_POLL:
-        print(f"bench load: --busy-poll must be in [0, {MAX_BUSY_POLL}] s", file=sys.stderr)
+    if not (
+        0.0 <= args.busy_poll <= MAX_BUSY_POLL and 0.0 <= args.client_busy_poll <= MAX_BUSY_POLL
+    ):
+        print(f"bench load: busy polls must be in [0, {MAX_BUSY_POLL}] s", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory(prefix="smartdevice-bench-") as folder:
         cell = write_scenario(
@@ -312,7 +327,12 @@ def run(args: argparse.Namespace) -> int:
         )
         process, port = start_daemon(cell, args.workers)
         try:
-            result = asyncio.run(load(port, args.controllers, args.rate, args.seconds))
+
+            def client_loop() -> asyncio.AbstractEventLoop:
+                return new_event_loop(args.client_busy_poll)
+
+            with asyncio.Runner(loop_factory=client_loop) as runner:
+                result = runner.run(load(port, args.controllers, args.rate, args.seconds))
         finally:
             process.send_signal(signal.SIGTERM)
             try:
@@ -323,6 +343,7 @@ def run(args: argparse.Namespace) -> int:
     result["workers"] = args.workers
     result["prewarm_lead_s"] = args.prewarm_lead
     result["busy_poll_s"] = args.busy_poll
+    result["client_busy_poll_s"] = args.client_busy_poll
     if args.json:
         print(json.dumps(result))
     else:

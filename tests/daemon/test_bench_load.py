@@ -16,16 +16,24 @@ def _bench_load(*args: str) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
-def test_bench_load_prints_the_rtt_statistics_of_every_reply():
+@pytest.mark.parametrize(
+    "options",
+    [("--prewarm-lead", "0.002"), ("--busy-poll", "0.002", "--client-busy-poll", "0.002")],
+    ids=["prewarm", "busy-poll"],
+)
+def test_bench_load_prints_the_rtt_statistics_of_every_reply(options):
     seconds, rate, controllers = 0.615, 50.0, 2  # no tick on the boundary
     result = _bench_load(
         "--controllers", str(controllers), "--rate", str(rate), "--seconds", str(seconds),
-        "--prewarm-lead", "0.002", "--json",
+        *options, "--json",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     assert data["controllers"] == controllers and data["rate_hz"] == rate
-    assert data["prewarm_lead_s"] == 0.002
+    named = dict(zip(options[::2], map(float, options[1::2]), strict=True))
+    assert data["prewarm_lead_s"] == named.get("--prewarm-lead", 0.003)
+    assert data["busy_poll_s"] == named.get("--busy-poll", 0.0)
+    assert data["client_busy_poll_s"] == named.get("--client-busy-poll", 0.0)
     # Every scheduled cycle is answered (or counted as skipped), none lost or refused.
     expected = controllers * (int(seconds * rate) + 1)
     assert data["replies"] + data["skipped_cycles"] == expected, data
@@ -34,7 +42,9 @@ def test_bench_load_prints_the_rtt_statistics_of_every_reply():
     assert 0 < data["p50_rtt_us"] <= data["p99_rtt_us"] <= data["max_rtt_us"]
 
 
-@pytest.mark.parametrize("bad", [["--prewarm-lead", "0.5"], ["--controllers", "0"]])
+@pytest.mark.parametrize(
+    "bad", [["--prewarm-lead", "0.5"], ["--client-busy-poll", "1"], ["--controllers", "0"]]
+)
 def test_bench_load_usage_errors_exit_2(bad):
     result = _bench_load(*bad, "--seconds", "0.1")
     assert result.returncode == 2 and "bench load:" in result.stderr
