@@ -93,6 +93,24 @@ def _point(value: Any, where: str) -> Point:
     return (x, y, z)
 
 
+def _fast_point(value: Any) -> Point | None:
+    """The common case of ``_point`` in one pass (None: take ``_point`` for the error)."""
+    if type(value) is list or type(value) is tuple:
+        if len(value) == 3:
+            x, y, z = value
+            # NaN fails every comparison and inf the range: both take the slow path.
+            if (
+                type(x) is float
+                and type(y) is float
+                and type(z) is float
+                and -MAX_COORDINATE <= x <= MAX_COORDINATE
+                and -MAX_COORDINATE <= y <= MAX_COORDINATE
+                and -MAX_COORDINATE <= z <= MAX_COORDINATE
+            ):
+                return (x, y, z)
+    return None
+
+
 @dataclass(frozen=True, slots=True)
 class Human:
     """One tracked person: an id and named keypoints [m, base frame]."""
@@ -127,7 +145,10 @@ class Human:
         for name, value in raw.items():
             if not isinstance(name, str) or name not in ALL_KEYPOINTS:
                 raise SkeletonError(f"{where}.keypoints", f"unknown keypoint {name!r}")
-            keypoints[name] = _point(value, f"{where}.keypoints.{name}")
+            point = _fast_point(value)
+            keypoints[name] = (
+                point if point is not None else _point(value, f"{where}.keypoints.{name}")
+            )
         try:
             return cls(human_id, keypoints)
         except SkeletonError as error:

@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol import ascii, binary, limits
+from protocol import ascii, binary, limits, skeleton
 from protocol.errors import RemoteProtocolError
 from protocol.messages import NEED_DATA, ConnectionClosed, Hello, Reply, Request, Welcome
 from protocol.session import Dialect, Session, Side, State
@@ -251,3 +251,29 @@ def test_an_endless_line_never_grows_the_buffer(size, step):
     assert errors == (1 if len(data) > limits.MAX_LINE_LENGTH else 0)
     session.receive_data(b"\n" + ascii.encode_line(Request(1, 0, (0,) * 6, (0,) * 6, 0, 0)), 0.0)
     assert isinstance(session.next_event(), Request)
+
+
+_COORDINATES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-100.0, max_value=100.0),
+    st.sampled_from([100.0, -100.0, 100.00000000000001, 0, 1, True, "1", None]),
+    st.integers(-200, 200),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    container=st.sampled_from([list, tuple]),
+    values=st.lists(_COORDINATES, min_size=2, max_size=4),
+)
+def test_the_keypoint_fast_path_agrees_with_the_checked_path(container, values):
+    value = container(values)
+    fast = skeleton._fast_point(value)
+    try:
+        checked = skeleton._point(value, "p")
+    except skeleton.SkeletonError:
+        assert fast is None
+    else:
+        assert fast is None or fast == checked
+        if fast is not None:
+            assert all(type(c) is float for c in fast)
