@@ -280,6 +280,8 @@ class Connection(asyncio.Protocol):
 
         The next request is expected one interval after this one (a robot's cycle is
         periodic). Intervals shorter than two leads keep the caches warm by themselves.
+        A request (of any session) that arrives during a warm-up waits for it and then
+        runs warm: at worst about what it would have cost cold.
         """
         lead = self.server.config.network.prewarm_lead
         last, self._last_request_at = self._last_request_at, now
