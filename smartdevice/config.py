@@ -242,9 +242,10 @@ class NetworkConfig:
     idle_timeout: float = 1.0  # [s]
     handshake_timeout: float = 2.0  # [s]
     allowlist: tuple[str, ...] = ()
-    #: A throwaway cycle this long before a session's next expected request, when the
-    #: device has been idle, so the request finds the caches warm [s]; 0 = off.
-    prewarm_lead: float = 0.003
+    #: Throwaway cycles before a session's next expected request, the first this long
+    #: before it (``server.PREWARM_STEPS``), when the device has been idle, so the
+    #: request finds the caches warm [s]; 0 = off.
+    prewarm_lead: float = 0.004
     #: After each event the daemon polls its sockets this long before it sleeps [s]; 0 =
     #: off. For robots faster than 1 / busy_poll (a 500 Hz e-Series frame); costs a core.
     busy_poll: float = 0.0

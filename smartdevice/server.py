@@ -80,6 +80,11 @@ REFUSAL_GRACE = 0.5
 #: (the whole exit must fit in 2 s).
 SHUTDOWN_GRACE = 1.0
 
+#: Warm-up cycles before a session's next expected request, at ``prewarm_lead`` and then
+#: at ``prewarm_lead / 2``: the second finds the caches half warm and leaves them warm
+#: (bench cycle, 1 human, paced: p99 1.21-1.38 ms with two against 1.53-1.60 ms with one).
+PREWARM_STEPS = 2
+
 #: Longest request interval that still counts as a control loop to pre-warm for [s]:
 #: a robot sends every 30 ms (2 ms on a 500 Hz frame); slower than this is not a loop.
 MAX_PREWARM_PERIOD = 0.2
@@ -292,13 +297,24 @@ class Connection(asyncio.Protocol):
             return
         if self._prewarm_timer is not None:
             self._prewarm_timer.cancel()
-        self._prewarm_timer = self.loop.call_at(now + period - lead, self._prewarm, request)
+        expected = now + period
+        self._prewarm_timer = self.loop.call_at(
+            expected - lead, self._prewarm, request, expected, PREWARM_STEPS
+        )
 
-    def _prewarm(self, request: Request) -> None:
+    def _prewarm(self, request: Request, expected: float, steps: int) -> None:
+        """Warm-up ``steps`` of ``PREWARM_STEPS``; each next one halves the lead."""
         self._prewarm_timer = None
         session = self.session
-        if session is not None and session.state is State.RUNNING:
-            self.server.device.prewarm(request, self.loop.time())
+        if session is None or session.state is not State.RUNNING:
+            return
+        if not self.server.device.prewarm(request, self.loop.time()):
+            return  # another request keeps the caches warm
+        lead = self.server.config.network.prewarm_lead * 0.5 ** (PREWARM_STEPS - steps + 1)
+        if steps > 1 and self.loop.time() < expected - lead:
+            self._prewarm_timer = self.loop.call_at(
+                expected - lead, self._prewarm, request, expected, steps - 1
+            )
 
     def _arm_deadline(self) -> None:
         """One timer per connection, at the session's deadline (None: no timer)."""

@@ -25,6 +25,7 @@ from smartdevice.core import AvoidanceCore
 from smartdevice.errors import SmartDeviceError
 from smartdevice.reference import reference_cycle
 from smartdevice.scenarios import random_case
+from smartdevice.server import PREWARM_STEPS
 
 #: Service period of the robot's communication thread [s].
 PACED_PERIOD = 0.030
@@ -82,9 +83,9 @@ def paced_run(
     """Time ``one(case)`` once per ``PACED_PERIOD`` tick [ns]; returns ``(cold, warmed)``.
 
     Odd ticks are pre-warmed as the daemon does for a session (``network.prewarm_lead``):
-    a throwaway cycle on the previous tick's case ``lead`` [s] before the tick. The two
-    kinds alternate so that both see the same machine; with ``lead`` 0 every tick is
-    cold and ``warmed`` is empty.
+    throwaway cycles on the previous tick's case ``lead`` [s] and ``lead / 2`` before
+    the tick (``server.PREWARM_STEPS``). The two kinds alternate so that both see the
+    same machine; with ``lead`` 0 every tick is cold and ``warmed`` is empty.
     """
     cold: list[int] = []
     warmed: list[int] = []
@@ -92,8 +93,9 @@ def paced_run(
     for k in range(ticks):
         warm = lead > 0.0 and k % 2 == 1
         if warm:
-            _sleep_until(next_tick - lead)
-            one(cases[(k - 1) % len(cases)])
+            for step in range(PREWARM_STEPS):
+                _sleep_until(next_tick - lead * 0.5**step)
+                one(cases[(k - 1) % len(cases)])
         _sleep_until(next_tick)
         next_tick += PACED_PERIOD
         (warmed if warm else cold).append(one(cases[k % len(cases)]))
@@ -133,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     lead = config.network.prewarm_lead
     print(
         f"paced at {1 / PACED_PERIOD:.0f} Hz: {paced_cycles} cycles, every other one "
-        f"pre-warmed {lead * 1e3:.1f} ms before its tick",
+        f"pre-warmed {PREWARM_STEPS}x from {lead * 1e3:.1f} ms before its tick",
         file=sys.stderr,
     )
     paced, prewarmed = paced_run(one, cases, paced_cycles, lead)

@@ -72,5 +72,5 @@ network:
   idle_timeout: 1.0        # [s]
   handshake_timeout: 2.0   # [s]
   allowlist: []
-  prewarm_lead: 0.003      # [s] warm-up cycle before an idle session's next request; 0 = off
+  prewarm_lead: 0.004      # [s] warm-ups (at this and half of it) before a request; 0 = off
   busy_poll: 0.0           # [s] poll this long before sleeping (500 Hz robots; costs a core)

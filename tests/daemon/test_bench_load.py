@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from smartdevice.config import NetworkConfig
+
 
 def _bench_load(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
@@ -31,7 +33,7 @@ def test_bench_load_prints_the_rtt_statistics_of_every_reply(options):
     data = json.loads(result.stdout)
     assert data["controllers"] == controllers and data["rate_hz"] == rate
     named = dict(zip(options[::2], map(float, options[1::2]), strict=True))
-    assert data["prewarm_lead_s"] == named.get("--prewarm-lead", 0.003)
+    assert data["prewarm_lead_s"] == named.get("--prewarm-lead", NetworkConfig().prewarm_lead)
     assert data["busy_poll_s"] == named.get("--busy-poll", 0.0)
     assert data["client_busy_poll_s"] == named.get("--client-busy-poll", 0.0)
     # Every scheduled cycle is answered (or counted as skipped), none lost or refused.

@@ -9,10 +9,15 @@ from daemon_helpers import AsciiRobot, BinaryPeer, human, make_config, request_l
 from protocol.messages import Request, Skeleton
 from protocol.skeleton import SkeletonFrame
 from smartdevice.device import Device, Monitor
+from smartdevice.server import PREWARM_STEPS
 
-#: Robot period of these tests [s]: long enough to pre-warm (>= 2 leads of 3 ms), short
-#: enough to keep the tests quick.
-PERIOD = 0.02
+#: Robot period of these tests [s]: long enough to pre-warm (>= 2 leads), short enough to
+#: keep the tests quick.
+PERIOD = 0.025
+
+#: Pre-warm lead of these tests [s]: long enough that the second warm-up (at half of it)
+#: fits after the first even when the loop's timer fires a millisecond late.
+LEAD = 0.010
 
 #: Requests per robot session [-].
 REQUESTS = 8
@@ -44,10 +49,13 @@ async def _session(core, lead: float, period: float) -> tuple[list[bytes], int, 
 
 
 def test_a_periodic_robot_is_prewarmed_and_gets_the_same_replies(core):
-    warmed, prewarms, cycles = asyncio.run(_session(core, 0.003, PERIOD))
+    warmed, prewarms, cycles = asyncio.run(_session(core, LEAD, PERIOD))
     cold, no_prewarms, _ = asyncio.run(_session(core, 0.0, PERIOD))
-    # From the second interval on, every idle gap gets its warm-up cycle.
-    assert prewarms >= REQUESTS - 3, prewarms
+    # From the second request on, every idle gap gets its PREWARM_STEPS warm-ups (the
+    # last one too: the robot sleeps a period before it closes).
+    intervals = REQUESTS - 1
+    # The second of an interval is skipped only if the first ended too late (a slow host).
+    assert intervals < prewarms <= PREWARM_STEPS * intervals, prewarms
     assert no_prewarms == 0
     assert cycles == REQUESTS  # warm-ups are not cycles
     assert warmed == cold
