@@ -82,7 +82,16 @@ def _check_field(f: Field, value: Any, where: str) -> Any:
 
 def _check_fields(message: Any, fields: tuple[Field, ...]) -> None:
     for f in fields:
-        object.__setattr__(message, f.name, _check_field(f, getattr(message, f.name), f.name))
+        value = getattr(message, f.name)
+        # The common case: a number of the field's own type within its range stays as it
+        # is (NaN fails the comparison, a bool its type: both take the checked path).
+        if f.count == 1 and type(value) is _SCALAR_TYPES[f.kind] and f.low <= value <= f.high:
+            continue
+        object.__setattr__(message, f.name, _check_field(f, value, f.name))
+
+
+#: The Python type a valid scalar of each field kind already has.
+_SCALAR_TYPES: dict[str, type] = {"int": int, "float": float, "pose": float}
 
 
 def _check_status(value: Any, where: str = "status") -> Status:

@@ -7,8 +7,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol import ascii, binary, limits, skeleton
-from protocol.errors import RemoteProtocolError
+from protocol import ascii, binary, limits, messages, skeleton
+from protocol.errors import LocalProtocolError, RemoteProtocolError
+from protocol.fields import REPLY_FIELDS, REQUEST_FIELDS
 from protocol.messages import NEED_DATA, ConnectionClosed, Hello, Reply, Request, Welcome
 from protocol.session import Dialect, Session, Side, State
 
@@ -277,3 +278,37 @@ def test_the_keypoint_fast_path_agrees_with_the_checked_path(container, values):
         assert fast is None or fast == checked
         if fast is not None:
             assert all(type(c) is float for c in fast)
+
+
+_SCALAR_FIELDS = [f for f in REQUEST_FIELDS + REPLY_FIELDS if f.count == 1]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    field=st.sampled_from(_SCALAR_FIELDS),
+    value=st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.integers(-(2**40), 2**40),
+        st.booleans(),
+        st.sampled_from([0, 1, 0.0, -0.0, limits.MAX_SEQ, limits.MAX_SEQ + 1]),
+    ),
+)
+def test_the_scalar_fast_path_agrees_with_the_checked_path(field, value):
+    class Holder:
+        pass
+
+    holder = Holder()
+    setattr(holder, field.name, value)
+    try:
+        expected = messages._check_field(field, value, field.name)
+    except LocalProtocolError as error:
+        try:
+            messages._check_fields(holder, (field,))
+        except LocalProtocolError as fast_error:
+            assert fast_error.status == error.status
+        else:
+            raise AssertionError(f"{field.name}={value!r} passed the fast path") from None
+    else:
+        messages._check_fields(holder, (field,))
+        kept = getattr(holder, field.name)
+        assert kept == expected and type(kept) is type(expected)
