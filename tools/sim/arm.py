@@ -593,9 +593,11 @@ class SimArm(Arm):
         for iteration in range(IK_REFINE_ITERATIONS + 1):
             reached = self.kin.flange_matrix(q)
             self._fk_q = None
-            position_error = float(np.linalg.norm((reached @ tool)[:3, 3] - wanted[:3, 3]))
+            # sqrt(x . x) is what np.linalg.norm computes for a vector, without its wrapper.
+            gap = (reached @ tool)[:3, 3] - wanted[:3, 3]
+            position_error = math.sqrt(float(gap.dot(gap)))
             rotation_error = pin.log3(flange[:3, :3] @ reached[:3, :3].T)
-            orientation_error = float(np.linalg.norm(rotation_error))
+            orientation_error = math.sqrt(float(rotation_error.dot(rotation_error)))
             within = position_error <= position_tolerance
             if within and orientation_error <= orientation_tolerance:
                 break

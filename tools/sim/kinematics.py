@@ -59,11 +59,15 @@ def dh_matrix(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     )
 
 
+_HOMOGENEOUS_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
 def pose_to_matrix(pose: Sequence[float]) -> np.ndarray:
     """UR pose [m, rad, axis-angle] -> 4x4 homogeneous transform."""
-    matrix = np.eye(4)
+    matrix = np.empty((4, 4))
     matrix[:3, :3] = pin.exp3(np.array(pose[3:6], dtype=float))
     matrix[:3, 3] = pose[0:3]
+    matrix[3] = _HOMOGENEOUS_ROW  # np.eye costs more than the rest of this function
     return matrix
 
 
@@ -131,7 +135,7 @@ class Kinematics:
 
     def flange(self) -> np.ndarray:
         """Flange placement (4x4, a copy) at the last ``update``."""
-        return self.data.oMf[self.flange_id].homogeneous.copy()
+        return self.data.oMf[self.flange_id].homogeneous  # a new array, not a view
 
     def flange_matrix(self, q: Sequence[float]) -> np.ndarray:
         """Flange placement in the base frame at ``q`` [rad] (4x4, a copy)."""

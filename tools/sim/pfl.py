@@ -205,8 +205,8 @@ class ContactMonitor:
         moved_a = body_a - ref_a
         moved_b = body_b - ref_b
         largest = max(
-            float(np.max((moved_a * moved_a).sum(axis=1))),
-            float(np.max((moved_b * moved_b).sum(axis=1))),
+            float((moved_a * moved_a).sum(axis=1).max()),
+            float((moved_b * moved_b).sum(axis=1).max()),
         )
         return math.sqrt(largest)
 
