@@ -33,6 +33,7 @@ from tools.urclients import (
     SECONDARY_PORT,
     DashboardConnection,
     URClientError,
+    open_stream,
     send_script,
 )
 from urscript.errors import URScriptError
@@ -143,17 +144,7 @@ class PrimaryWatcher:
     async def open(cls, host: str, port: int, connect_timeout: float) -> PrimaryWatcher:
         """Connect to the primary port and start reading."""
         where = f"primary port {host}:{port}"
-        try:
-            reader, writer = await asyncio.wait_for(
-                asyncio.open_connection(host, port), connect_timeout
-            )
-        except TimeoutError:
-            raise URClientError(
-                f"{where}: cannot connect: no answer within {connect_timeout} s"
-            ) from None
-        except OSError as error:
-            raise URClientError(f"{where}: cannot connect: {error}") from None
-        return cls(reader, writer)
+        return cls(*await open_stream(host, port, connect_timeout, where))
 
     async def _read_messages(self) -> None:
         # Reads until the controller closes, or a size below the header (nothing after it

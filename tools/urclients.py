@@ -63,6 +63,22 @@ class RtdeRecipe:
         return ">" + "".join(TYPE_FORMATS[t] for t in self.types)
 
 
+async def open_stream(
+    host: str, port: int, connect_timeout: float, where: str, limit: int = 2**16
+) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
+    """Connect within ``connect_timeout`` [s]; URClientError prefixed by ``where`` if not."""
+    try:
+        return await asyncio.wait_for(
+            asyncio.open_connection(host, port, limit=limit), connect_timeout
+        )
+    except TimeoutError:
+        raise URClientError(
+            f"{where}: cannot connect: no answer within {connect_timeout} s"
+        ) from None
+    except OSError as error:
+        raise URClientError(f"{where}: cannot connect: {error}") from None
+
+
 class _StreamClient:
     """One TCP connection to a UR port: connect, timed reads and writes, close.
 
@@ -85,16 +101,9 @@ class _StreamClient:
 
     async def connect(self) -> Self:
         """Open the connection (``async with`` does it); return self."""
-        try:
-            self._reader, self._writer = await asyncio.wait_for(
-                asyncio.open_connection(self.host, self.port, limit=self._limit), self.timeout
-            )
-        except TimeoutError:
-            raise URClientError(
-                f"{self.where}: cannot connect: no answer within {self.timeout} s"
-            ) from None
-        except OSError as error:
-            raise URClientError(f"{self.where}: cannot connect: {error}") from None
+        self._reader, self._writer = await open_stream(
+            self.host, self.port, self.timeout, self.where, self._limit
+        )
         return self
 
     async def __aenter__(self) -> Self:
