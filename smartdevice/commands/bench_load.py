@@ -15,6 +15,12 @@ than one period is late. Prints ``{"controllers", "rate_hz", "replies", "late_re
 names; ``--client-busy-poll`` makes the controllers' own loop poll instead of sleeping
 while they wait, as a real-time controller would (this VM's wake-up from idle is then
 not counted in the RTT; the figures say which was used).
+
+Then the same controllers, for as long, run against the floor (unless ``--no-floor``):
+a process on the same kind of event loop that answers every request at once with a
+fixed reply, without decoding it or computing anything. Its RTTs are what the machine,
+loopback TCP and asyncio cost without the device's work. The JSON gives them under
+``"floor"`` and the daemon's p50 and p99 as ratios of them.
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ from pathlib import Path
 
 from protocol import ascii
 from protocol.fields import Flags
-from protocol.messages import Hello, Request
+from protocol.messages import Hello, Reply, Request, Welcome
+from protocol.status import Status
 from smartdevice.config import MAX_BUSY_POLL, MAX_PREWARM_LEAD, NetworkConfig
 from smartdevice.eventloop import new_event_loop
 
@@ -82,6 +89,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default=0.0,
         help="the controllers' loop busy-polls this long [s], as a real-time controller "
         "does instead of sleeping between its send and the reply (default 0: off)",
+    )
+    parser.add_argument(
+        "--no-floor",
+        action="store_true",
+        help="skip the floor run (the same load against a server that computes nothing)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON only")
     parser.set_defaults(func=run)
@@ -270,35 +282,109 @@ async def load(port: int, controllers: int, rate: float, seconds: float) -> dict
     }
 
 
-def start_daemon(cell: Path, workers: int = 1) -> tuple[subprocess.Popen, int]:
-    """``smartdevice serve`` on any free port; returns the process and its port."""
+def _start_server(arguments: list[str], banner: str) -> tuple[subprocess.Popen, int]:
+    # Both servers print "<banner> HOST:PORT ..." once they listen.
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "smartdevice",
-            "serve",
-            "--config",
-            str(cell),
-            "--port",
-            "0",
-            "--workers",
-            str(workers),
-        ],  # fmt: skip
-        stdout=subprocess.PIPE,
-        text=True,
-        env=env,
+        [sys.executable, "-m", *arguments], stdout=subprocess.PIPE, text=True, env=env
     )
     assert process.stdout is not None
-    line = process.stdout.readline()  # the daemon prints its port once listening
-    if not line.startswith("serving robot port "):
+    line = process.stdout.readline()
+    if not line.startswith(banner + " "):
         process.kill()
-        raise RuntimeError(f"the daemon did not start: {line!r}")
-    port = int(line.split()[3].rsplit(":", 1)[1])  # "serving robot port HOST:PORT ..."
+        raise RuntimeError(f"{arguments[0]} did not start: {line!r}")
+    port = int(line.split()[len(banner.split())].rsplit(":", 1)[1])
     return process, port
+
+
+def start_daemon(cell: Path, workers: int = 1) -> tuple[subprocess.Popen, int]:
+    """``smartdevice serve`` on any free port; returns the process and its port."""
+    arguments = ["smartdevice", "serve", "--config", str(cell), "--port", "0"]
+    return _start_server([*arguments, "--workers", str(workers)], "serving robot port")
+
+
+def start_floor(busy_poll: float) -> tuple[subprocess.Popen, int]:
+    """The floor server (``FloorProtocol``) on any free port; returns the process and port."""
+    return _start_server([__name__, "--floor", "--busy-poll", repr(busy_poll)], "serving floor")
+
+
+def _stop(process: subprocess.Popen) -> None:
+    process.send_signal(signal.SIGTERM)
+    try:
+        process.wait(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+class FloorProtocol(asyncio.Protocol):
+    """A server that answers at once and computes nothing: the welcome to ``HELLO``, and to
+    every ``REQ`` line a fixed reply (``delta`` 1, no dodge) with the request's ``seq``.
+
+    The lines are not decoded beyond their tag and ``seq``, so its RTT is the floor of
+    the machine, loopback TCP and the event loop, under the daemon's.
+    """
+
+    _WELCOME = ascii.encode_tuple(Welcome())
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        """Start a line buffer for this connection."""
+        assert isinstance(transport, asyncio.Transport)
+        self.transport = transport
+        self.buffer = b""
+
+    def data_received(self, data: bytes) -> None:
+        """Answer every complete line."""
+        self.buffer += data
+        out = b""
+        while b"\n" in self.buffer:
+            line, self.buffer = self.buffer.split(b"\n", 1)
+            tag, _, rest = line.partition(b" ")
+            if tag == b"HELLO":
+                out += self._WELCOME
+            elif tag == b"REQ":
+                seq = int(rest.split(b" ", 1)[0])
+                out += ascii.encode_tuple(Reply(seq, Status.OK, 1.0, 0))
+        if out:
+            self.transport.write(out)
+
+
+async def serve_floor(busy_poll: float) -> None:
+    """Serve ``FloorProtocol`` on a free loopback port until SIGTERM or SIGINT."""
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(signum, stop.set)
+    server = await loop.create_server(FloorProtocol, "127.0.0.1", 0)
+    host, port = server.sockets[0].getsockname()[0:2]
+    print(f"serving floor {host}:{port} (busy_poll {busy_poll} s)", flush=True)
+    async with server:
+        await stop.wait()
+
+
+#: What the JSON keeps of the floor run.
+FLOOR_KEYS = (
+    "replies",
+    "late_replies",
+    "p50_rtt_us",
+    "p99_rtt_us",
+    "max_rtt_us",
+    "lost_replies",
+    "skipped_cycles",
+    "not_ok_replies",
+)
+
+
+def _measure(server: tuple[subprocess.Popen, int], args: argparse.Namespace) -> dict:
+    """Run the controllers against ``server`` (process, port), then stop it."""
+    process, port = server
+    try:
+        with asyncio.Runner(loop_factory=lambda: new_event_loop(args.client_busy_poll)) as runner:
+            return runner.run(load(port, args.controllers, args.rate, args.seconds))
+    finally:
+        _stop(process)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -325,20 +411,13 @@ def run(args: argparse.Namespace) -> int:
             args.prewarm_lead,
             args.busy_poll,
         )
-        process, port = start_daemon(cell, args.workers)
-        try:
-
-            def client_loop() -> asyncio.AbstractEventLoop:
-                return new_event_loop(args.client_busy_poll)
-
-            with asyncio.Runner(loop_factory=client_loop) as runner:
-                result = runner.run(load(port, args.controllers, args.rate, args.seconds))
-        finally:
-            process.send_signal(signal.SIGTERM)
-            try:
-                process.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        result = _measure(start_daemon(cell, args.workers), args)
+    if not args.no_floor:
+        floor = _measure(start_floor(args.busy_poll), args)
+        result["floor"] = {key: floor[key] for key in FLOOR_KEYS}
+        for key in ("p50_rtt_us", "p99_rtt_us"):
+            base = floor[key]
+            result[f"{key[:3]}_over_floor"] = round(result[key] / base, 2) if base else None
     result["humans"] = args.humans
     result["workers"] = args.workers
     result["prewarm_lead_s"] = args.prewarm_lead
@@ -349,3 +428,18 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(json.dumps(result, indent=1))
     return 0
+
+
+def _floor_main() -> None:
+    parser = argparse.ArgumentParser(
+        prog=f"python -m {__name__}", description="the floor server of bench load"
+    )
+    parser.add_argument("--floor", action="store_true", required=True)
+    parser.add_argument("--busy-poll", type=float, default=0.0)
+    args = parser.parse_args()
+    with asyncio.Runner(loop_factory=lambda: new_event_loop(args.busy_poll)) as runner:
+        runner.run(serve_floor(args.busy_poll))
+
+
+if __name__ == "__main__":
+    _floor_main()
