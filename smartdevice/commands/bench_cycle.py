@@ -5,7 +5,9 @@ back-to-back (a tight loop), paced at 33 Hz (one cycle per 30 ms, as in service,
 caches go cold between ticks; every other tick pre-warmed as the daemon does, see
 ``paced_run``) and the straightforward reference (``reference.py``:
 Python loops over rows, scipy ``linprog`` for ``delta`` and every ``psi_max``) on the
-first cases. Prints one JSON object on stdout; progress goes to stderr.
+first cases. A fixed probe that is not the core (``machine_probe``) is timed both ways
+too: its paced slowdown is the machine's, beside the cycle's. Prints one JSON object on
+stdout; progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -77,6 +79,36 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(delay)
 
 
+#: Ticks of the machine probe's paced run (at most; fewer with fewer ``--paced-cycles``).
+PROBE_TICKS = 200
+
+
+def machine_probe() -> Callable[[], int]:
+    """A fixed workload that is not the core: 24 distinct numpy operations on small arrays.
+
+    Its slowdown paced against back-to-back is the machine's cold-cache penalty on this
+    kind of work, independent of the project's code: it puts ``paced_over_back_to_back``
+    of the cycle in proportion across machines. Returns a function that times one run [ns].
+    """
+    rng = np.random.default_rng(0)
+    x, y = rng.random(40), rng.random(40)
+    m, v = rng.random((6, 6)), rng.random(6)
+    batch, idx = rng.random((5, 8, 4)), np.array([0, 2, 4])
+    clock = time.perf_counter_ns
+
+    def one() -> int:
+        start = clock()
+        np.add(x, y), np.subtract(x, y), np.multiply(x, y), np.divide(x, y)
+        np.maximum(x, y), np.minimum(x, y), np.sqrt(x), np.negative(x)
+        x * 2.0, x <= 0.5, m @ m, m @ v, batch @ m[0:4, 0:4]
+        np.add.reduce(x), np.maximum.reduce(batch, axis=1), np.fmin.reduce(x)
+        batch[:, idx], x[x > 0.5], np.empty(6), x.copy(), x.tolist()
+        np.array([1.0, 2.0, 3.0]), np.linalg.solve(m + 6.0 * np.eye(6), v), m.T.copy()
+        return clock() - start
+
+    return one
+
+
 def paced_run(
     one: Callable[[Any], int], cases: list, ticks: int, lead: float
 ) -> tuple[list[int], list[int]]:
@@ -139,6 +171,13 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     paced, prewarmed = paced_run(one, cases, paced_cycles, lead)
+    probe = machine_probe()
+    probe_ticks = min(PROBE_TICKS, paced_cycles)
+    print(f"machine probe: {probe_ticks} times back-to-back, then paced", file=sys.stderr)
+    for _ in range(50):
+        probe()
+    probe_tight = [probe() for _ in range(probe_ticks)]
+    probe_paced, _ = paced_run(lambda _case: probe(), [None], probe_ticks, 0.0)
     print(f"reference: {args.baseline_cycles} cycles", file=sys.stderr)
     baseline = []
     worst_delta = 0.0
@@ -156,6 +195,10 @@ def run(args: argparse.Namespace) -> int:
     paced_p50, paced_p99, paced_max = _percentiles(paced) if paced else (0.0, 0.0, 0.0)
     warm_p50, warm_p99, warm_max = _percentiles(prewarmed) if prewarmed else (0.0, 0.0, 0.0)
     baseline_p50 = _percentiles(baseline)[0] if baseline else 0.0
+    # Rounded first, so that the printed ratios are those of the printed medians.
+    probe_p50 = round(_percentiles(probe_tight)[0], 1)
+    probe_paced_p50 = round(_percentiles(probe_paced)[0], 1) if probe_paced else 0.0
+    p50, paced_p50 = round(p50, 1), round(paced_p50, 1)
     result = {
         "humans": args.humans,
         "cycles": args.cycles,
@@ -171,6 +214,12 @@ def run(args: argparse.Namespace) -> int:
         "prewarmed_p50_us": round(warm_p50, 1),
         "prewarmed_p99_us": round(warm_p99, 1),
         "prewarmed_max_us": round(warm_max, 1),
+        "paced_over_back_to_back": round(paced_p50 / p50, 2) if paced else None,
+        "probe_p50_us": probe_p50,
+        "probe_paced_p50_us": probe_paced_p50,
+        "probe_paced_over_back_to_back": round(probe_paced_p50 / probe_p50, 2)
+        if probe_paced
+        else None,
         "baseline_cycles": len(baseline),
         "baseline_p50_us": round(baseline_p50, 1),
         "speedup": round(baseline_p50 / p50, 1) if baseline else None,

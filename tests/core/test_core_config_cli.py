@@ -183,4 +183,10 @@ def test_bench_cycle_prints_one_json_object_and_progress_on_stderr():
     assert data["paced_cycles"] == 2 and data["prewarmed_cycles"] == 2  # ticks alternate
     assert 0 < data["prewarmed_p50_us"] and 0 < data["paced_p50_us"]
     assert data["baseline_max_delta_diff"] <= 1e-6
-    assert "back-to-back" in result.stderr
+    # The ratios are of the medians printed beside them.
+    assert data["paced_over_back_to_back"] == round(data["paced_p50_us"] / data["p50_us"], 2)
+    assert 0 < data["probe_p50_us"] and 0 < data["probe_paced_p50_us"]
+    assert data["probe_paced_over_back_to_back"] == round(
+        data["probe_paced_p50_us"] / data["probe_p50_us"], 2
+    )
+    assert "back-to-back" in result.stderr and "machine probe: 4 times" in result.stderr
