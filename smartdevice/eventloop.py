@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import selectors
+import signal
 import time
 
 
@@ -46,3 +47,25 @@ def new_event_loop(busy_poll: float = 0.0) -> asyncio.AbstractEventLoop:
     if busy_poll <= 0.0:
         return asyncio.new_event_loop()
     return asyncio.SelectorEventLoop(BusyPollSelector(busy_poll))
+
+
+async def wait_for_signal(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> int:
+    """Wait on the running loop until one of ``signals`` arrives; return its number.
+
+    The handlers are removed again on return (or cancellation), so a second signal
+    during the caller's shutdown gets Python's default behaviour.
+    """
+    loop = asyncio.get_running_loop()
+    received: asyncio.Future[int] = loop.create_future()
+
+    def arrived(signum: int) -> None:
+        if not received.done():
+            received.set_result(signum)
+
+    for signum in signals:
+        loop.add_signal_handler(signum, arrived, signum)
+    try:
+        return await received
+    finally:
+        for signum in signals:
+            loop.remove_signal_handler(signum)

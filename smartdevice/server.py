@@ -47,6 +47,7 @@ from protocol.session import Dialect, Session, Side, State
 from protocol.status import Status
 from smartdevice.config import CellConfig
 from smartdevice.device import Device, Monitor
+from smartdevice.eventloop import wait_for_signal
 
 logger = logging.getLogger(__name__)
 
@@ -497,16 +498,14 @@ class DeviceServer:
 
     async def serve_until_signalled(self) -> None:
         """Serve until SIGINT or SIGTERM, then close (the caller started the server)."""
-        loop = asyncio.get_running_loop()
-        stop = asyncio.Event()
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(signum, stop.set)
         try:
-            await stop.wait()
-            logger.info("signal received: closing %d connections", len(self.connections))
+            signum = await wait_for_signal()
+            logger.info(
+                "%s received: closing %d connections",
+                signal.Signals(signum).name,
+                len(self.connections),
+            )
         finally:
-            for signum in (signal.SIGINT, signal.SIGTERM):
-                loop.remove_signal_handler(signum)
             await self.close()
 
     def allowed(self, peer_host: str) -> bool:

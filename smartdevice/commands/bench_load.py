@@ -42,7 +42,7 @@ from protocol.fields import Flags
 from protocol.messages import Hello, Reply, Request, Welcome
 from protocol.status import Status
 from smartdevice.config import MAX_BUSY_POLL, MAX_PREWARM_LEAD, NetworkConfig
-from smartdevice.eventloop import new_event_loop
+from smartdevice.eventloop import new_event_loop, wait_for_signal
 
 #: Longest wait for the daemon to announce its port [s] (it builds the arm model first).
 STARTUP_TIMEOUT = 30.0
@@ -354,14 +354,11 @@ class FloorProtocol(asyncio.Protocol):
 async def serve_floor(busy_poll: float) -> None:
     """Serve ``FloorProtocol`` on a free loopback port until SIGTERM or SIGINT."""
     loop = asyncio.get_running_loop()
-    stop = asyncio.Event()
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(signum, stop.set)
     server = await loop.create_server(FloorProtocol, "127.0.0.1", 0)
     host, port = server.sockets[0].getsockname()[0:2]
     print(f"serving floor {host}:{port} (busy_poll {busy_poll} s)", flush=True)
     async with server:
-        await stop.wait()
+        await wait_for_signal()
 
 
 #: What the JSON keeps of the floor run.

@@ -1,16 +1,19 @@
-"""The busy-polling selector: the same answers as the default one, it only sleeps later."""
+"""The busy-polling selector (the same answers as the default one, it only sleeps later)
+and the signal wait."""
 
 from __future__ import annotations
 
 import asyncio
+import os
 import selectors
+import signal
 import socket
 import threading
 import time
 
 import pytest
 
-from smartdevice.eventloop import BusyPollSelector, new_event_loop
+from smartdevice.eventloop import BusyPollSelector, new_event_loop, wait_for_signal
 
 
 @pytest.fixture
@@ -63,3 +66,31 @@ def test_the_loop_factory_runs_coroutines_and_timers():
         assert loop.run_until_complete(nap()) >= 0.01 - 1e-3
     finally:
         loop.close()
+
+
+def test_wait_for_signal_returns_the_signal_and_removes_its_handlers():
+    async def scenario() -> tuple[int, bool, bool]:
+        loop = asyncio.get_running_loop()
+        loop.call_later(0.01, os.kill, os.getpid(), signal.SIGUSR2)
+        signum = await wait_for_signal((signal.SIGUSR1, signal.SIGUSR2))
+        # remove_signal_handler answers False when no handler is left to remove.
+        return (
+            signum,
+            loop.remove_signal_handler(signal.SIGUSR1),
+            loop.remove_signal_handler(signal.SIGUSR2),
+        )
+
+    assert asyncio.run(scenario()) == (signal.SIGUSR2, False, False)
+
+
+def test_a_cancelled_wait_for_signal_removes_its_handlers():
+    async def scenario() -> bool:
+        loop = asyncio.get_running_loop()
+        waiter = asyncio.ensure_future(wait_for_signal((signal.SIGUSR1,)))
+        await asyncio.sleep(0.01)
+        waiter.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await waiter
+        return loop.remove_signal_handler(signal.SIGUSR1)
+
+    assert asyncio.run(scenario()) is False
