@@ -429,7 +429,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _floor_main() -> None:
     parser = argparse.ArgumentParser(
-        prog=f"python -m {__name__}", description="the floor server of bench load"
+        prog="python -m smartdevice.commands.bench_load", description="bench load's floor server"
     )
     parser.add_argument("--floor", action="store_true", required=True)
     parser.add_argument("--busy-poll", type=float, default=0.0)
