@@ -202,11 +202,11 @@ def run(args: argparse.Namespace) -> int:
     result = {
         "humans": args.humans,
         "cycles": args.cycles,
-        "p50_us": round(p50, 1),
+        "p50_us": p50,
         "p99_us": round(p99, 1),
         "max_us": round(worst, 1),
         "paced_cycles": len(paced),
-        "paced_p50_us": round(paced_p50, 1),
+        "paced_p50_us": paced_p50,
         "paced_p99_us": round(paced_p99, 1),
         "paced_max_us": round(paced_max, 1),
         "prewarm_lead_s": lead,
