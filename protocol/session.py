@@ -201,7 +201,10 @@ class Session:
     def _fault(self, error: RemoteProtocolError) -> RemoteProtocolError:
         """Count an error, close on a fatal one, return what to raise."""
         self._errors_in_a_row += 1
-        if not error.fatal and self._errors_in_a_row >= self.max_consecutive_errors:
+        if not error.fatal and self.side is Side.DEVICE and self.state is State.HANDSHAKE:
+            # A bad hello is answered with a non-zero welcome, which ends the session.
+            error = RemoteProtocolError(error.status, error.message, seq=error.seq, fatal=True)
+        elif not error.fatal and self._errors_in_a_row >= self.max_consecutive_errors:
             error = RemoteProtocolError(
                 Status.TOO_MANY_ERRORS,
                 f"{self._errors_in_a_row} bad messages in a row, the last: {error}",

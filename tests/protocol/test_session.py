@@ -149,6 +149,25 @@ def test_error_reply_before_the_handshake_is_a_welcome_with_the_code():
     assert device.error_reply(info.value) == b"(1, 15, 17)\n"
 
 
+@pytest.mark.parametrize(
+    "hello, status",
+    [
+        (b"HELLO 1.5\n", Status.OUT_OF_RANGE),
+        (b"HELLO nan\n", Status.NON_FINITE),
+        (b"HELLO\n", Status.WRONG_COUNT),
+    ],
+)
+def test_a_bad_hello_is_refused_in_the_welcome_and_closes(hello, status):
+    device = Session()
+    device.receive_data(hello + b"HELLO 1\n", 0.0)
+    with pytest.raises(RemoteProtocolError) as info:
+        device.next_event()
+    assert info.value.status is status and info.value.fatal
+    assert device.error_reply(info.value) == f"(1, {int(status)}, 17)\n".encode()
+    assert device.state is State.CLOSED  # the hello behind it is not read
+    assert isinstance(device.next_event(), ConnectionClosed)
+
+
 def test_request_before_the_handshake_is_fatal():
     device = Session()
     device.receive_data(ascii.encode_line(REQUEST), 0.0)
