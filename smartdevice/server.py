@@ -6,10 +6,12 @@ once (a robot request is computed inline: the robot drives the cycle); the answe
 written before the callback returns. Callbacks instead of stream tasks: no task
 wake-up, read future or timeout object per message, which is a tenth of a cycle.
 
-Nothing a peer sends can block another session: a session's deadline is one timer per
-connection (re-armed only when it fires), a peer that does not read is paused and
-aborted after ``WRITE_TIMEOUT``, a monitor's backlog is bounded by
-``MONITOR_BUFFER_BYTES``, and only complete messages restart a session's idle clock.
+Nothing a peer sends can block another session: a burst of messages is answered
+``MESSAGES_PER_TURN`` at a time, the connection's reading paused until the rest are
+answered in later turns of the loop; a session's deadline is one timer per connection
+(re-armed only when it fires), a peer that does not read is paused and aborted after
+``WRITE_TIMEOUT``, a monitor's backlog is bounded by ``MONITOR_BUFFER_BYTES``, and only
+complete messages restart a session's idle clock.
 
 Ports: the robot port (``network.port``; robots in ASCII, Python peers in binary,
 monitors subscribe here) and, with ``sensor.source: stream``, the sensor port
@@ -67,6 +69,12 @@ WRITE_TIMEOUT = 1.0
 #: (SLOW_CONSUMER) rather than let its backlog grow or slow the cycle.
 MONITOR_BUFFER_BYTES = 8 * 1024 * 1024
 
+#: Messages answered per connection in one turn of the event loop: a robot sends one
+#: request and waits for its reply, so more than one at a time is a burst (a 1 MB read
+#: holds ~10 000 requests, seconds of cycles); the rest wait for the next turns, after
+#: the other sessions' callbacks.
+MESSAGES_PER_TURN = 4
+
 #: Most camera connections on the sensor port: one or two cameras and a simulator.
 MAX_SENSOR_CLIENTS = 4
 
@@ -117,6 +125,8 @@ class Connection(asyncio.Protocol):
         self._deadline_timer: asyncio.TimerHandle | None = None
         self._write_timer: asyncio.TimerHandle | None = None
         self._prewarm_timer: asyncio.TimerHandle | None = None
+        self._next_turn: asyncio.Handle | None = None  # answers the rest of a burst
+        self._writing_paused = False
         self._last_request_at: float | None = None  # loop clock [s]
         self._trace: collections.deque[bytes] = collections.deque(maxlen=TRACE_CHUNKS)
 
@@ -183,11 +193,34 @@ class Connection(asyncio.Protocol):
         except RemoteProtocolError as error:
             self._log_error(error, now)
             self._write(session.error_reply(error))
-        else:
-            self._write(self._answer(now))
+            self._after_turn(more=False)
+            return
+        if self._next_turn is None:  # else a turn is scheduled and will get to it
+            self._turn()
+
+    def _turn(self) -> None:
+        """Answer up to ``MESSAGES_PER_TURN`` messages; schedule a next turn if more wait."""
+        self._next_turn = None
+        session, transport = self.session, self.transport
+        if session is None or transport is None or transport.is_closing():
+            return
+        out, more = self._answer(self.loop.time(), MESSAGES_PER_TURN)
+        self._write(out)
+        self._after_turn(more)
+
+    def _after_turn(self, more: bool) -> None:
+        session, transport = self.session, self.transport
+        assert session is not None and transport is not None
         if session.state is State.CLOSED:
             self._close()
             return
+        if more:
+            # Read no more of this peer until its backlog is answered: bounded buffers.
+            transport.pause_reading()
+            if not self._writing_paused:
+                self._next_turn = self.loop.call_soon(self._turn)
+        elif not self._writing_paused and not transport.is_closing():
+            transport.resume_reading()
         timer = self._deadline_timer
         deadline = session.deadline()
         if timer is not None and deadline is not None and deadline < timer.when():
@@ -195,12 +228,15 @@ class Connection(asyncio.Protocol):
             self._deadline_timer = None
         self._arm_deadline()
 
-    def _answer(self, now: float) -> bytes:
-        """Drain the session's events; return the bytes that answer them."""
+    def _answer(self, now: float, limit: int | None = None) -> tuple[bytes, bool]:
+        """Take up to ``limit`` (None: all) of the session's events; return the bytes
+        that answer them and whether more may be waiting."""
         session = self.session
         assert session is not None
         out = bytearray()
-        while True:
+        taken = 0
+        while limit is None or taken < limit:
+            taken += 1
             try:
                 event = session.next_event()
             except RemoteProtocolError as error:
@@ -208,8 +244,9 @@ class Connection(asyncio.Protocol):
                 out += session.error_reply(error)
                 continue
             if event is NEED_DATA or isinstance(event, ConnectionClosed):
-                return bytes(out)
+                return bytes(out), False
             out += self._handle(event, now)
+        return bytes(out), True
 
     def _handle(self, event: object, now: float) -> bytes:
         session, device = self.session, self.server.device
@@ -261,18 +298,23 @@ class Connection(asyncio.Protocol):
 
     def pause_writing(self) -> None:
         """The peer does not read: stop reading it too, and give it WRITE_TIMEOUT."""
+        self._writing_paused = True
+        if self._next_turn is not None:  # its backlog waits until it reads again
+            self._next_turn.cancel()
+            self._next_turn = None
         if self.transport is not None and not self.transport.is_closing():
             self.transport.pause_reading()
         if self._write_timer is None:
             self._write_timer = self.loop.call_later(WRITE_TIMEOUT, self._stalled)
 
     def resume_writing(self) -> None:
-        """The peer reads again."""
+        """The peer reads again: go on with its backlog, or read it again."""
+        self._writing_paused = False
         if self._write_timer is not None:
             self._write_timer.cancel()
             self._write_timer = None
         if self.transport is not None and not self.transport.is_closing():
-            self.transport.resume_reading()
+            self._next_turn = self._next_turn or self.loop.call_soon(self._turn)
 
     def _stalled(self) -> None:
         logger.warning("%s: does not read what we send; connection aborted", self.peer)
@@ -333,7 +375,7 @@ class Connection(asyncio.Protocol):
         # The deadline only moves later as messages arrive: re-arm instead of timing out.
         session.handle_timeout(self.loop.time())
         if session.state is State.CLOSED:
-            self._answer(self.loop.time())
+            self._answer(self.loop.time())  # drains the closed session; nothing to send
             self._close()
         else:
             self._arm_deadline()
@@ -362,7 +404,12 @@ class Connection(asyncio.Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         """Forget the connection: timers, monitor, admission count."""
-        for timer in (self._deadline_timer, self._write_timer, self._prewarm_timer):
+        for timer in (
+            self._deadline_timer,
+            self._write_timer,
+            self._prewarm_timer,
+            self._next_turn,
+        ):
             if timer is not None:
                 timer.cancel()
         if self.monitor is not None:

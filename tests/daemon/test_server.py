@@ -124,6 +124,32 @@ def test_a_sensor_stream_feeds_the_robot_sessions(core):
     asyncio.run(scenario())
 
 
+def test_a_burst_from_one_peer_does_not_hold_up_the_others(core):
+    burst = 3000  # ~240 kB of requests in one write: seconds of cycles
+
+    async def scenario():
+        async with running(make_config(), core) as server:
+            flooder = await AsciiRobot.connect(server.port)
+            robot = await AsciiRobot.connect(server.port)
+            flooder.writer.write(b"".join(request_line(i) for i in range(burst)))
+            for _ in range(500):
+                if server.device.cycles:
+                    break  # the burst is being answered
+                await asyncio.sleep(0.002)
+            before = server.device.cycles
+            assert 0 < before < burst
+            answer = reply_of(await robot.exchange(request_line(7)))
+            assert answer.status == Status.OK
+            # Answered a few turns later, not after the rest of the burst.
+            assert server.device.cycles - before < 200
+            replies = [reply_of(await flooder.read()) for _ in range(burst)]
+            assert [r.seq for r in replies] == list(range(burst))
+            await flooder.close()
+            await robot.close()
+
+    asyncio.run(scenario())
+
+
 def test_a_stale_sensor_forces_delta_zero(core):
     async def scenario():
         async with running(stream_config(staleness=0.05), core) as server:
