@@ -225,6 +225,9 @@ class SensorConfig:
     source: str = "none"
     stream_host: str = "127.0.0.1"
     stream_port: int = 50011
+    #: Cameras allowed on the sensor port (addresses or CIDR networks; empty = anyone who
+    #: can reach ``stream_host``). Whoever sends frames decides what the device sees.
+    stream_allowlist: tuple[str, ...] = ()
     #: Scenario playback file (absolute), or None.
     playback_file: str | None = None
     playback_clock: str = "controller"
@@ -594,6 +597,9 @@ class _Reader:
             stream_port=self.integer(
                 raw.get("stream_port", d.stream_port), "sensor.stream_port", 0, 65535
             ),
+            stream_allowlist=self._allowlist(
+                raw.get("stream_allowlist", []), "sensor.stream_allowlist"
+            ),
             playback_file=playback,
             playback_clock=self.string(
                 raw.get("playback_clock", d.playback_clock),
@@ -621,22 +627,24 @@ class _Reader:
                 raise self.fail(key, f"{host!r} is not an IP address (or 'localhost')") from None
         return host
 
-    def network(self, raw: Mapping[str, Any]) -> NetworkConfig:
-        self.no_unknown(raw, "network", self._fields(NetworkConfig))
-        d = NetworkConfig()
-        allow_raw = raw.get("allowlist", [])
-        if not isinstance(allow_raw, list):
-            raise self.fail("network.allowlist", "expected a list of addresses or networks")
+    def _allowlist(self, value: Any, key: str) -> tuple[str, ...]:
+        if not isinstance(value, list):
+            raise self.fail(key, "expected a list of addresses or networks")
         allowlist = []
-        for i, entry in enumerate(allow_raw):
-            text = self.string(entry, f"network.allowlist[{i}]")
+        for i, entry in enumerate(value):
+            text = self.string(entry, f"{key}[{i}]")
             try:
                 ipaddress.ip_network(text, strict=False)
             except ValueError:
                 raise self.fail(
-                    f"network.allowlist[{i}]", f"{text!r} is not an address or CIDR network"
+                    f"{key}[{i}]", f"{text!r} is not an address or CIDR network"
                 ) from None
             allowlist.append(text)
+        return tuple(allowlist)
+
+    def network(self, raw: Mapping[str, Any]) -> NetworkConfig:
+        self.no_unknown(raw, "network", self._fields(NetworkConfig))
+        d = NetworkConfig()
         return NetworkConfig(
             host=self._host(raw.get("host", d.host), "network.host"),
             port=self.integer(raw.get("port", d.port), "network.port", 0, 65535),
@@ -657,7 +665,7 @@ class _Reader:
                 3600.0,
                 low_open=True,
             ),
-            allowlist=tuple(allowlist),
+            allowlist=self._allowlist(raw.get("allowlist", []), "network.allowlist"),
             prewarm_lead=self.number(
                 raw.get("prewarm_lead", d.prewarm_lead),
                 "network.prewarm_lead",

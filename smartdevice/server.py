@@ -140,8 +140,8 @@ class Connection(asyncio.Protocol):
         self.peer = _peer_name(address)
         server = self.server
         host = address[0] if isinstance(address, tuple) else ""
-        if server.closing or not server.allowed(host):
-            why = "closing" if server.closing else "not in the allowlist"
+        if server.closing or not server.allowed(host, self.port_kind):
+            why = "closing" if server.closing else f"not in the {self.port_kind} port's allowlist"
             logger.warning("%s: refused (%s)", self.peer, why)
             transport.abort()
             return
@@ -261,7 +261,9 @@ class Connection(asyncio.Protocol):
             reply = session.send(device.cycle(event, self.peer, now))
             self._schedule_prewarm(event, now)
             return reply
-        if isinstance(event, Skeleton):
+        if isinstance(event, Skeleton) and self.port_kind == "sensor":
+            # Only the sensor port (its own allowlist): whoever sends frames decides
+            # what the device sees, so a robot port's peer may not.
             status = device.apply_skeleton(event.frame, self.peer, now)
             if status is not Status.OK:
                 source = self.server.config.sensor.source
@@ -275,6 +277,8 @@ class Connection(asyncio.Protocol):
         if isinstance(event, Bye):
             return b""
         what = f"{type(event).__name__} on the {self.port_kind} port"
+        if isinstance(event, Skeleton):
+            what += " (skeleton frames go to the sensor port, sensor.stream_port)"
         return self._refuse(Status.UNEXPECTED_MESSAGE, what, now)
 
     def _refuse(self, status: Status, reason: str, now: float) -> bytes:
@@ -481,9 +485,13 @@ class DeviceServer:
         self.host = host if host is not None else config.network.host
         self._port = port if port is not None else config.network.port
         self._sensor_port = sensor_port if sensor_port is not None else config.sensor.stream_port
-        self.allowlist = tuple(
-            ipaddress.ip_network(entry, strict=False) for entry in config.network.allowlist
-        )
+        self.allowlists = {
+            kind: tuple(ipaddress.ip_network(entry, strict=False) for entry in entries)
+            for kind, entries in (
+                ("robot", config.network.allowlist),
+                ("sensor", config.sensor.stream_allowlist),
+            )
+        }
         self.connections: set[Connection] = set()
         self._servers: list[asyncio.Server] = []
         self.refusals = 0  # refused connections still open (to send the refusal)
@@ -555,9 +563,11 @@ class DeviceServer:
         finally:
             await self.close()
 
-    def allowed(self, peer_host: str) -> bool:
-        """Whether ``peer_host`` may connect (the allowlist; empty = everyone)."""
-        if not self.allowlist:
+    def allowed(self, peer_host: str, port_kind: str = "robot") -> bool:
+        """Whether ``peer_host`` may connect to the ``port_kind`` port ("robot": the
+        network allowlist, "sensor": the stream allowlist; empty = everyone)."""
+        allowlist = self.allowlists[port_kind]
+        if not allowlist:
             return True
         try:
             address = ipaddress.ip_address(peer_host.split("%")[0])
@@ -565,4 +575,4 @@ class DeviceServer:
             return False
         if address.version == 6 and address.ipv4_mapped is not None:
             address = address.ipv4_mapped
-        return any(address in network for network in self.allowlist)
+        return any(address in network for network in allowlist)

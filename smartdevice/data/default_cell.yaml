@@ -60,6 +60,7 @@ sensor:
   source: none             # none | stream | playback
   stream_host: 127.0.0.1
   stream_port: 50011
+  stream_allowlist: []     # cameras allowed on stream_port (CIDR); empty = anyone
   playback_file: null      # relative to this file's folder
   playback_clock: controller
   stream_clock: wall       # wall: age from arrival (a camera); controller: request t - frame t

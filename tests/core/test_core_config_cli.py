@@ -58,6 +58,8 @@ def test_default_cell_is_the_paper_like_ur5():
         ("network: {cpu_wakeup_latency: off}", "network.cpu_wakeup_latency",
          "expected a number"),
         ("network: {allowlist: [10.0.0.0/33]}", "network.allowlist[0]", "CIDR"),
+        ("sensor: {stream_allowlist: [camera]}", "sensor.stream_allowlist[0]", "CIDR"),
+        ("sensor: {stream_allowlist: 10.0.0.1}", "sensor.stream_allowlist", "a list"),
         ("sensor: {source: playback}", "sensor.playback_file", "needs a file"),
         ("arm: {model: urdf}", "arm.urdf", "needs the URDF"),
         ("arm: {base: [0, 0, 0]}", "arm.base", "expected 6 numbers"),

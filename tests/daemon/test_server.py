@@ -18,11 +18,12 @@ from daemon_helpers import (
     running,
 )
 
-from protocol import ascii
+from protocol import ascii, binary
 from protocol.messages import (
     ConnectionClosed,
     CycleReport,
     ErrorMessage,
+    Hello,
     Reply,
     Request,
     Skeleton,
@@ -119,6 +120,59 @@ def test_a_sensor_stream_feeds_the_robot_sessions(core):
             assert isinstance(refused, ErrorMessage)
             assert refused.status == Status.UNEXPECTED_MESSAGE
             await camera.close()
+            await robot.close()
+
+    asyncio.run(scenario())
+
+
+def test_a_skeleton_frame_on_the_robot_port_is_refused_and_changes_nothing(core):
+    async def scenario():
+        async with running(stream_config(), core) as server:
+            camera = await BinaryPeer.connect(server.sensor_port)
+            near = SkeletonFrame.from_dict({"t": 1.0, "humans": [human(0.3, -0.45)]})
+            await camera.send_and_receive(Skeleton(near, seq=1, ack=True))
+            robot = await BinaryPeer.connect(server.port)
+            request = Request(1, 0.1, Q, TARGET, 0.25, 1.2, 13, diagnostics=True)
+            seen = (await robot.send_and_receive(request)).diagnostics["occupancy"]
+            empty = SkeletonFrame.from_dict({"t": 2.0, "humans": []})
+            refused = await robot.send_and_receive(Skeleton(empty, seq=1, ack=True))
+            assert isinstance(refused, ErrorMessage)
+            assert refused.status == Status.UNEXPECTED_MESSAGE
+            assert "sensor port" in refused.reason
+            after = await robot.send_and_receive(request)
+            assert after.status == Status.OK and after.diagnostics["occupancy"] == seen != []
+            await robot.close()
+            await camera.close()
+
+    asyncio.run(scenario())
+
+
+def test_the_sensor_port_has_its_own_allowlist(core):
+    async def scenario():
+        # The robots' allowlist leaves the camera on the box itself alone.
+        robots_elsewhere = make_config(
+            network={"allowlist": ["10.0.0.0/8"]},
+            sensor={"source": "stream", "staleness_timeout": 1.0},
+        )
+        async with running(robots_elsewhere, core) as server:
+            camera = await BinaryPeer.connect(server.sensor_port)
+            frame = SkeletonFrame.from_dict({"t": 1.0, "humans": []})
+            ack = await camera.send_and_receive(Skeleton(frame, seq=1, ack=True))
+            assert ack == SkeletonAck(1, 1.0, Status.OK)
+            await camera.close()
+        cameras_elsewhere = make_config(
+            sensor={"source": "stream", "stream_allowlist": ["10.0.0.0/8"]}
+        )
+        async with running(cameras_elsewhere, core) as server:
+            reader, writer = await asyncio.open_connection("127.0.0.1", server.sensor_port)
+            try:
+                writer.write(binary.encode(Hello()))
+                answer = await asyncio.wait_for(reader.read(100), 5.0)
+            except ConnectionResetError:  # closed before our hello was read: a reset
+                answer = b""
+            assert answer == b""
+            writer.close()
+            robot = await AsciiRobot.connect(server.port)  # the robot port is open
             await robot.close()
 
     asyncio.run(scenario())
