@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from protocol import limits
 from protocol.skeleton import MAX_HUMANS, Human
 from smartdevice.arm import ArmModel, Kinematics, pose_to_se3
 from smartdevice.config import CellConfig
@@ -46,11 +47,12 @@ JOINT_RANGE_TOLERANCE = 1e-3
 #: Largest joint value accepted before the range check [rad]: far beyond any joint.
 MAX_JOINT_VALUE = 1e3
 
-#: Largest programmed tool speed accepted [m/s]: no UR moves its TCP faster.
-MAX_SPEED = 5.0
+#: Largest programmed tool speed accepted [m/s]: what the protocol carries.
+MAX_SPEED = limits.MAX_TCP_SPEED
 
-#: Largest programmed tool acceleration accepted [m/s^2].
-MAX_ACCELERATION = 50.0
+#: Largest programmed tool acceleration accepted [m/s^2]: what the protocol carries (a
+#: request the wire accepts must not be refused here).
+MAX_ACCELERATION = limits.MAX_TCP_ACCELERATION
 
 #: Largest target coordinate accepted [m]: as for skeleton keypoints.
 MAX_TARGET_COORDINATE = 100.0

@@ -27,13 +27,18 @@ logger = logging.getLogger(__name__)
 
 
 def compute_reply(
-    core: AvoidanceCore, request: Request, sample: SensorSample, diagnostics: bool
+    core: AvoidanceCore,
+    request: Request,
+    sample: SensorSample,
+    diagnostics: bool,
+    peer: str = "replay",
 ) -> tuple[Reply, CycleResult | None]:
     """The reply to ``request`` given the sensor ``sample``; pure (no I/O, no clock).
 
     A sample that is not OK gives the safe reply with the sample's status; a core that
     rejects the input gives INPUT_REJECTED; dodge waypoints only if the request's flags
     allow them. ``diagnostics``: compute ``result.diagnostics()`` into the reply.
+    ``peer`` names the sender in the log.
     """
     if sample.status is not Status.OK:
         return Reply.safe(request.seq, sample.status), None
@@ -41,7 +46,7 @@ def compute_reply(
     try:
         result = core.cycle(request.q, request.x_trg, request.speed, request.accel, humans)
     except InputError as error:
-        logger.warning("request %d rejected by the core: %s", request.seq, error)
+        logger.warning("%s: request %d rejected by the core: %s", peer, request.seq, error)
         return Reply.safe(request.seq, Status.INPUT_REJECTED), None
     waypoints = result.waypoints if request.flags & Flags.DODGE_ENABLED else ()
     try:
@@ -54,7 +59,9 @@ def compute_reply(
         )
     except LocalProtocolError as error:
         # The core produced something the wire cannot carry: a bug, answered safely.
-        logger.error("request %d: the core's result does not fit a reply: %s", request.seq, error)
+        logger.error(
+            "%s: request %d: the core's result does not fit a reply: %s", peer, request.seq, error
+        )
         return Reply.safe(request.seq, Status.INTERNAL_ERROR), None
     return reply, result
 
@@ -97,7 +104,7 @@ class Device:
         sample = self.sensor.sample(request.t, now)
         want = request.diagnostics or bool(self.monitors)
         try:
-            reply, _ = compute_reply(self.core, request, sample, want)
+            reply, _ = compute_reply(self.core, request, sample, want, peer)
         except Exception:
             # Last line of defence: no input may crash the daemon; the robot gets delta 0.
             logger.exception("%s: request %d failed", peer, request.seq)

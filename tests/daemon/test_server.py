@@ -18,7 +18,7 @@ from daemon_helpers import (
     running,
 )
 
-from protocol import ascii, binary
+from protocol import ascii, binary, limits
 from protocol.messages import (
     ConnectionClosed,
     CycleReport,
@@ -32,6 +32,7 @@ from protocol.messages import (
 )
 from protocol.skeleton import SkeletonFrame
 from protocol.status import Status
+from smartdevice.core import AvoidanceCore
 
 VECTORS = json.loads(
     (Path(__file__).resolve().parents[2] / "protocol" / "vectors" / "ascii.json").read_text()
@@ -202,6 +203,34 @@ def test_a_burst_from_one_peer_does_not_hold_up_the_others(core):
             await robot.close()
 
     asyncio.run(scenario())
+
+
+def test_a_request_at_the_wire_limits_is_computed_and_a_core_refusal_names_the_peer(caplog):
+    # A cell whose elbow stops at +-2 rad: q3 = 2.5 is a valid wire value the core refuses.
+    config = make_config(
+        arm={"q_min": [-6.28, -6.28, -2.0, -6.28, -6.28, -6.28],
+             "q_max": [6.28, 6.28, 2.0, 6.28, 6.28, 6.28]},
+    )  # fmt: skip
+
+    async def scenario():
+        async with running(config, AvoidanceCore(config)) as server:
+            robot = await AsciiRobot.connect(server.port)
+            fastest = request_line(1).replace(
+                b" 0.25 1.2 ",
+                f" {limits.MAX_TCP_SPEED:g} {limits.MAX_TCP_ACCELERATION:g} ".encode(),
+            )
+            assert reply_of(await robot.exchange(fastest)).status == Status.OK
+            bent = request_line(2).replace(b"[0, -1.5708, 1.5708,", b"[0, -1.5708, 2.5,")
+            refused = reply_of(await robot.exchange(bent))
+            assert (refused.seq, refused.status, refused.delta) == (2, Status.INPUT_REJECTED, 0.0)
+            peer = f"127.0.0.1:{robot.writer.get_extra_info('sockname')[1]}"
+            await robot.close()
+            return peer
+
+    with caplog.at_level("WARNING", logger="smartdevice.device"):
+        peer = asyncio.run(scenario())
+    [message] = [r.getMessage() for r in caplog.records if "rejected" in r.getMessage()]
+    assert message.startswith(f"{peer}: request 2 rejected by the core: q[2]")
 
 
 def test_a_stale_sensor_forces_delta_zero(core):
