@@ -13,12 +13,23 @@ A recording is a sequence of msgpack maps, each with a ``kind``:
 
 ``replay`` recomputes every ``cycle`` from its request and frame with a fresh core and
 compares the replies; the flight recorder's answer to "why did the robot stop".
+
+A recording is never overwritten: a file already at the path (the incident before a
+restart) is first renamed with its modification time, ``flight.20261214T104200.000Z.msgpack``.
+With ``max_bytes`` the recording moves on to a new file (same path, a new header) once
+the current one is that long. A write that fails (a full disk) stops the recording, says
+so once in the log, and leaves the device serving.
 """
 
 from __future__ import annotations
 
+import contextlib
+import itertools
+import logging
 import math
 import os
+import stat
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +44,8 @@ from protocol.skeleton import SkeletonError, SkeletonFrame
 from protocol.status import Status
 from smartdevice import __version__
 from smartdevice.errors import SmartDeviceError
+
+logger = logging.getLogger(__name__)
 
 #: Records between two flushes: a crash loses at most this many cycles (~1 s at 33 Hz
 #: with several robots), while a flush per cycle would cost a system call each.
@@ -53,7 +66,11 @@ class RecordingError(SmartDeviceError):
 
 
 class Recorder:
-    """Append records to a file; flushed every ``FLUSH_EVERY`` records and on close."""
+    """Append records to a file; flushed every ``FLUSH_EVERY`` records and on close.
+
+    Raises RecordingError when the file cannot be opened at start; after that, write
+    errors stop the recording (``failed`` says why) and are not raised.
+    """
 
     def __init__(
         self,
@@ -61,42 +78,119 @@ class Recorder:
         config_source: str,
         sensor: str,
         config_text: str | None = None,
+        *,
+        max_bytes: int | None = None,
     ) -> None:
         self.path = Path(path)
+        self.max_bytes = max_bytes  # [bytes] per file, None = one file
+        self.records = 0
+        #: Earlier recordings renamed out of the way, oldest first.
+        self.kept: list[Path] = []
+        #: Why the recording stopped (a write error), or None while it runs.
+        self.failed: str | None = None
+        self._header = {
+            "kind": "header",
+            "format": RECORD_FORMAT,
+            "smartdevice": __version__,
+            "config": config_source,
+            "config_text": config_text,
+            "sensor": sensor,
+        }
+        self._packer = msgpack.Packer(use_bin_type=True)
+        self._file: BinaryIO | None = None
+        self._open()
+
+    def _open(self) -> None:
+        self._set_aside()
         try:
-            self._file: BinaryIO | None = open(self.path, "wb")  # closed in close()
+            self._file = open(self.path, "wb")  # the path is free now; closed in close()
         except OSError as error:
             raise RecordingError(f"{self.path}: cannot write: {error.strerror}") from None
-        self._packer = msgpack.Packer(use_bin_type=True)
         self._unflushed = 0
-        self.records = 0
-        self.write(
-            {
-                "kind": "header",
-                "format": RECORD_FORMAT,
-                "smartdevice": __version__,
-                "config": config_source,
-                "config_text": config_text,
-                "sensor": sensor,
-            }
-        )
+        self._size = 0
+        self._append(self._header)
+        self._size = 0  # the cap counts what follows the header (which may be larger)
+
+    def _set_aside(self) -> None:
+        """Rename a non-empty regular file at ``path`` after its modification time."""
+        try:
+            info = self.path.stat()
+        except OSError:
+            return  # nothing there (or nothing we could rename)
+        if not stat.S_ISREG(info.st_mode) or info.st_size == 0:
+            return  # /dev/null, a FIFO, or an empty file: nothing to keep
+        # Milliseconds, so that the files of a quick roll-over sort in time order.
+        seconds, nanoseconds = divmod(info.st_mtime_ns, 1_000_000_000)
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(seconds))
+        stamp += f".{nanoseconds // 1_000_000:03d}Z"
+        for n in itertools.count():
+            name = f"{self.path.stem}.{stamp}{f'-{n}' if n else ''}{self.path.suffix}"
+            target = self.path.with_name(name)
+            if not target.exists():
+                break
+        try:
+            os.rename(self.path, target)
+        except OSError as error:
+            raise RecordingError(
+                f"{self.path}: cannot keep the earlier recording as {target.name}: {error.strerror}"
+            ) from None
+        self.kept.append(target)
+        logger.info("%s: the earlier recording is kept as %s", self.path, target.name)
 
     def write(self, record: dict[str, Any]) -> None:
-        """Append one record (a map of plain values)."""
+        """Append one record (a map of plain values); a no-op once stopped."""
+        if self._append(record) and self.max_bytes is not None and self._size >= self.max_bytes:
+            self._next_file()
+
+    def _append(self, record: dict[str, Any]) -> bool:
         if self._file is None:
-            return
-        self._file.write(self._packer.pack(record))
+            return False
+        data = self._packer.pack(record)
+        try:
+            self._file.write(data)
+            self._unflushed += 1
+            if self._unflushed >= FLUSH_EVERY:
+                self._file.flush()
+                self._unflushed = 0
+        except OSError as error:
+            self._stop(error)
+            return False
         self.records += 1
-        self._unflushed += 1
-        if self._unflushed >= FLUSH_EVERY:
-            self._file.flush()
-            self._unflushed = 0
+        self._size += len(data)
+        return True
+
+    def _next_file(self) -> None:
+        file, self._file = self._file, None
+        assert file is not None
+        try:
+            file.close()
+            self._open()
+        except (OSError, RecordingError) as error:
+            self._stop(error)
+
+    def _stop(self, error: Exception) -> None:
+        reason = getattr(error, "strerror", None) or str(error)
+        self.failed = reason
+        logger.error(
+            "%s: recording stopped after %d records: %s; the device serves on without it",
+            self.path,
+            self.records,
+            reason,
+        )
+        file, self._file = self._file, None
+        if file is not None:
+            with contextlib.suppress(OSError):  # the buffered rest cannot be written either
+                file.close()
 
     def close(self) -> None:
-        """Flush and close (idempotent)."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        """Flush and close (idempotent; a failing flush is logged, not raised)."""
+        file, self._file = self._file, None
+        if file is not None:
+            try:
+                file.close()
+            except OSError as error:
+                self._file = file
+                self._stop(error)
 
 
 def config_text_of(source: str) -> str | None:

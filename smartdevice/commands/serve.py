@@ -47,7 +47,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument(
         "--sensor-port", type=int, help="skeleton stream port (default: sensor.stream_port)"
     )
-    parser.add_argument("--record", metavar="FILE", help="flight recording (msgpack)")
+    parser.add_argument(
+        "--record",
+        metavar="FILE",
+        help="flight recording (msgpack); a file already there is renamed, not overwritten",
+    )
+    parser.add_argument(
+        "--record-max-mb",
+        type=_megabytes,
+        metavar="MB",
+        help="start a new recording file (the full one renamed) at this size [MB]",
+    )
     parser.add_argument(
         "--workers", type=int, default=1, help="processes sharing the robot port (default 1)"
     )
@@ -56,6 +66,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 logger = logging.getLogger(__name__)
+
+
+def _megabytes(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of megabytes") from None
+    if not 0.001 <= value <= 1e6:
+        raise argparse.ArgumentTypeError(f"{text} MB is outside [0.001, 1e6]")
+    return value
+
 
 #: Longest wait for the worker processes to listen [s]: each imports and builds its core.
 WORKER_STARTUP_TIMEOUT = 60.0
@@ -72,7 +93,10 @@ async def serve(
     recorder = None
     if args.record:
         text = config_text_of(config.source)
-        recorder = Recorder(args.record, config.source, config.sensor.source, text)
+        max_bytes = None if args.record_max_mb is None else int(args.record_max_mb * 1e6)
+        recorder = Recorder(
+            args.record, config.source, config.sensor.source, text, max_bytes=max_bytes
+        )
     device = Device(config, now=loop.time(), recorder=recorder)
     # The arm model and imports are long-lived: keep them out of every later collection,
     # so a full collection in the middle of a cycle walks only the cycle's garbage.

@@ -49,14 +49,17 @@ def make_config(**sections: dict[str, Any]) -> CellConfig:
 
 @contextlib.asynccontextmanager
 async def running(
-    config: CellConfig, core: AvoidanceCore, record: str | None = None
+    config: CellConfig,
+    core: AvoidanceCore,
+    record: str | None = None,
+    max_bytes: int | None = None,
 ) -> AsyncIterator[DeviceServer]:
     """A started server; closed (and its recording flushed) on exit."""
     loop = asyncio.get_running_loop()
     recorder = None
     if record:
         text = config_text_of(config.source)
-        recorder = Recorder(record, config.source, config.sensor.source, text)
+        recorder = Recorder(record, config.source, config.sensor.source, text, max_bytes=max_bytes)
     server = DeviceServer(config, Device(config, now=loop.time(), core=core, recorder=recorder))
     await server.start()
     try:
