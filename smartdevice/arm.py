@@ -327,8 +327,9 @@ class ArmModel:
         if arm.link_radii is not None:
             if len(arm.link_radii) != len(radii):
                 raise ArmModelError(
-                    f"arm.link_radii: {arm.model} has {len(radii)} capsules "
-                    f"({', '.join(UR_CAPSULE_NAMES)}), got {len(arm.link_radii)} radii"
+                    f"{arm.model} has {len(radii)} capsules "
+                    f"({', '.join(UR_CAPSULE_NAMES)}), got {len(arm.link_radii)} radii",
+                    "arm.link_radii",
                 )
             radii = list(arm.link_radii)
         capsules = [
@@ -353,11 +354,11 @@ class ArmModel:
         if arm.urdf is None or arm.flange_frame is None or arm.capsules is None:
             raise ArmModelError("a URDF arm needs arm.urdf, arm.flange_frame and arm.capsules")
         if not Path(arm.urdf).is_file():
-            raise ArmModelError(f"arm.urdf: no such file {arm.urdf}")
+            raise ArmModelError(f"no such file {arm.urdf}", "arm.urdf")
         try:
             model = pin.buildModelFromUrdf(arm.urdf)
         except (RuntimeError, ValueError) as error:
-            raise ArmModelError(f"arm.urdf: pinocchio cannot parse {arm.urdf}: {error}") from None
+            raise ArmModelError(f"pinocchio cannot parse {arm.urdf}: {error}", "arm.urdf") from None
         base = pose_to_se3(arm.base)
         for j in range(1, model.njoints):
             if model.parents[j] == 0:
@@ -366,7 +367,7 @@ class ArmModel:
             if frame.parentJoint == 0:
                 frame.placement = base * frame.placement
         if not model.existFrame(arm.flange_frame):
-            raise ArmModelError(f"arm.flange_frame: no frame {arm.flange_frame!r} in the URDF")
+            raise ArmModelError(f"no frame {arm.flange_frame!r} in the URDF", "arm.flange_frame")
         flange = model.getFrameId(arm.flange_frame)
         capsules = cls._capsules_from_specs(model, arm.capsules)
         q_min = np.array(model.lowerPositionLimit) if arm.q_min is None else np.array(arm.q_min)
@@ -374,7 +375,7 @@ class ArmModel:
         qd_max = np.array(model.velocityLimit) if arm.qd_max is None else np.array(arm.qd_max)
         if not (np.all(np.isfinite(q_min)) and np.all(np.isfinite(q_max)) and np.all(qd_max > 0)):
             raise ArmModelError(
-                "arm: the URDF lacks finite joint limits; give arm.q_min, q_max and qd_max"
+                "the URDF lacks finite joint limits; give arm.q_min, q_max and qd_max"
             )
         instance = cls(model, flange, pose_to_se3(arm.tcp), capsules, q_min, q_max, qd_max, "urdf")
         instance._set_tool_radius(arm.tool_radius)
@@ -385,7 +386,7 @@ class ArmModel:
         capsules = []
         for i, spec in enumerate(specs):
             if not model.existFrame(spec.frame):
-                raise ArmModelError(f"arm.capsules[{i}].frame: no frame {spec.frame!r}")
+                raise ArmModelError(f"no frame {spec.frame!r}", f"arm.capsules[{i}].frame")
             frame = model.frames[model.getFrameId(spec.frame)]
             a = frame.placement.act(np.array(spec.a, dtype=float))
             b = frame.placement.act(np.array(spec.b, dtype=float))

@@ -100,7 +100,7 @@ class AvoidanceCore:
         try:
             self.arm = ArmModel.from_config(config.arm)
         except ArmModelError as error:
-            raise ConfigError(config.source, "arm", str(error)) from None
+            raise ConfigError(config.source, error.key, error.reason) from None
         self.humans = HumanModel(config.human, config.timing)
         self.rows = RowBuilder(self.arm, config.constraints, config.timing.delta_t)
         self.delta_t = config.timing.delta_t

@@ -35,4 +35,12 @@ class InputError(SmartDeviceError):
 
 
 class ArmModelError(SmartDeviceError):
-    """An arm model cannot be built (unknown model, unreadable URDF, missing frame)."""
+    """An arm model cannot be built (unknown model, unreadable URDF, missing frame).
+
+    ``key`` is the cell file's key at fault ("arm" when no finer one applies).
+    """
+
+    def __init__(self, reason: str, key: str = "arm") -> None:
+        super().__init__(f"{key}: {reason}")
+        self.key = key
+        self.reason = reason

@@ -163,6 +163,9 @@ def make_sensor(config: SensorConfig, start: float) -> NoSensor | LiveSensor | P
     if config.source == "playback":
         if config.playback_file is None:
             raise SensorError("sensor.playback_file: source 'playback' needs a file")
-        timeline = load_timeline(config.playback_file)
+        try:
+            timeline = load_timeline(config.playback_file)
+        except SensorError as error:
+            raise SensorError(f"sensor.playback_file: {error}") from None
         return PlaybackSensor(timeline, config.playback_clock, config.staleness_timeout, start)
     return NoSensor()

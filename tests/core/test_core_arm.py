@@ -113,16 +113,19 @@ def test_urdf_arm_with_missing_frame_or_file_is_a_config_error(tmp_path):
         tmp_path,
         arm={**_arm_dict(config), "flange_frame": "no_such_frame"},
     )
-    with pytest.raises(ConfigError, match="no frame 'no_such_frame'"):
+    # Each names the key at fault once: "FILE: arm.flange_frame: no frame ...".
+    with pytest.raises(ConfigError, match="no frame 'no_such_frame'") as info:
         AvoidanceCore(bad_frame)
+    assert (info.value.key, str(info.value).count("arm")) == ("arm.flange_frame", 1)
     missing = planar_config(tmp_path, arm={**_arm_dict(config), "urdf": str(tmp_path / "x.urdf")})
-    with pytest.raises(ConfigError, match="no such file"):
+    with pytest.raises(ConfigError, match=r": arm\.urdf: no such file") as info:
         AvoidanceCore(missing)
+    assert info.value.key == "arm.urdf"
     (tmp_path / "broken.urdf").write_text("<robot name='x'><link", encoding="utf-8")
     broken = planar_config(
         tmp_path, arm={**_arm_dict(config), "urdf": str(tmp_path / "broken.urdf")}
     )
-    with pytest.raises(ConfigError, match="cannot parse"):
+    with pytest.raises(ConfigError, match=r": arm\.urdf: pinocchio cannot parse"):
         AvoidanceCore(broken)
 
 

@@ -117,7 +117,8 @@ def test_check_config_names_the_file_and_key(tmp_path, capsys):
     missing = tmp_path / "playback.yaml"
     missing.write_text("sensor:\n  source: playback\n  playback_file: nowhere.json\n")
     assert main(["check-config", str(missing)]) == 1
-    assert "nowhere.json" in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert "sensor.playback_file: " in error and "nowhere.json: cannot read" in error
 
 
 def test_worker_processes_share_the_robot_port(tmp_path):
