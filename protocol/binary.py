@@ -126,12 +126,20 @@ def from_dict(data: Any, where: str = "message") -> Message:
         ) from None
 
 
+_UNPACK_ERRORS = {
+    msgpack.FormatError: "a byte that starts no msgpack value (0xc1)",
+    msgpack.StackError: "nested deeper than msgpack allows",
+}
+
+
 def decode(body: bytes) -> Message:
     """Decode one frame body (the header removed) into a message."""
     try:
         data = msgpack.unpackb(body, raw=False, strict_map_key=True)
     except (ValueError, TypeError, msgpack.UnpackException) as error:
-        raise RemoteProtocolError(Status.MALFORMED, f"bad msgpack: {error}") from None
+        # msgpack's FormatError and StackError carry no text of their own.
+        detail = str(error) or _UNPACK_ERRORS.get(type(error), type(error).__name__)
+        raise RemoteProtocolError(Status.MALFORMED, f"bad msgpack: {detail}") from None
     return from_dict(data)
 
 

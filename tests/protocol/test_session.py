@@ -249,3 +249,18 @@ def test_overflowing_the_receive_buffer_is_fatal():
     with pytest.raises(RemoteProtocolError) as info:
         device.receive_data(b"\x00" * limits.MAX_BUFFERED_BYTES, 0.0)
     assert info.value.status is Status.BUFFER_OVERFLOW and device.state is State.CLOSED
+
+
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        (b"\xc1", "starts no msgpack value"),
+        (b"\x91" * 2000 + b"\xc0", "nested deeper"),
+        (b"\x92\x01", "incomplete"),
+    ],
+)
+def test_bad_msgpack_is_named_with_a_reason(body, words):
+    with pytest.raises(RemoteProtocolError) as info:
+        binary.decode(body)
+    assert info.value.status is Status.MALFORMED
+    assert info.value.message.startswith("bad msgpack: ") and words in info.value.message
