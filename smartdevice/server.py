@@ -128,6 +128,7 @@ class Connection(asyncio.Protocol):
         self._next_turn: asyncio.Handle | None = None  # answers the rest of a burst
         self._writing_paused = False
         self._last_request_at: float | None = None  # loop clock [s]
+        self._reply_status: Status | None = None  # of the last reply to a request
         self._trace: collections.deque[bytes] = collections.deque(maxlen=TRACE_CHUNKS)
 
     # ----------------------------------------------------------------- admission
@@ -258,7 +259,10 @@ class Connection(asyncio.Protocol):
             logger.info("%s: handshake done (%s dialect)", self.peer, dialect)
             return session.send(Welcome())
         if isinstance(event, Request) and self.port_kind == "robot":
-            reply = session.send(device.cycle(event, self.peer, now))
+            answer = device.cycle(event, self.peer, now)
+            if answer.status is not self._reply_status:
+                self._log_status_change(answer.status)
+            reply = session.send(answer)
             self._schedule_prewarm(event, now)
             return reply
         if isinstance(event, Skeleton) and self.port_kind == "sensor":
@@ -280,6 +284,16 @@ class Connection(asyncio.Protocol):
         if isinstance(event, Skeleton):
             what += " (skeleton frames go to the sensor port, sensor.stream_port)"
         return self._refuse(Status.UNEXPECTED_MESSAGE, what, now)
+
+    def _log_status_change(self, status: Status) -> None:
+        """Say when this robot's replies change status (a stale camera, its return):
+        once per change, not per cycle."""
+        before, self._reply_status = self._reply_status, status
+        if before is None and status is Status.OK:
+            return  # the usual start
+        was = f" (were {before.name})" if before is not None else ""
+        level = logging.INFO if status is Status.OK else logging.WARNING
+        logger.log(level, "%s: replies now %s (status %d)%s", self.peer, status.name, status, was)
 
     def _refuse(self, status: Status, reason: str, now: float) -> bytes:
         assert self.session is not None
@@ -529,6 +543,11 @@ class DeviceServer:
             self.port,
             f", skeleton stream on port {self.sensor_port}" if self.sensor_port else "",
         )
+        if self.config.sensor.source == "none":
+            logger.warning(
+                "sensor.source is 'none': no human is ever seen, delta answers the arm's "
+                "own limits only (set sensor.source: stream or playback in the cell file)"
+            )
 
     async def close(self) -> None:
         """Stop accepting, close every connection, wait for them (bounded)."""

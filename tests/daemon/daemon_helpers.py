@@ -82,6 +82,12 @@ class AsciiRobot:
             assert await robot.exchange(b"HELLO 1\n") == b"(1, 0, 17)\n"
         return robot
 
+    @property
+    def name(self) -> str:
+        """How the device's log names this robot ("host:port")."""
+        host, port = self.writer.get_extra_info("sockname")[0:2]
+        return f"{host}:{port}"
+
     async def exchange(self, line: bytes) -> bytes:
         """Send a line, read one reply line (b"" at EOF)."""
         self.writer.write(line)

@@ -223,7 +223,7 @@ def test_a_request_at_the_wire_limits_is_computed_and_a_core_refusal_names_the_p
             bent = request_line(2).replace(b"[0, -1.5708, 1.5708,", b"[0, -1.5708, 2.5,")
             refused = reply_of(await robot.exchange(bent))
             assert (refused.seq, refused.status, refused.delta) == (2, Status.INPUT_REJECTED, 0.0)
-            peer = f"127.0.0.1:{robot.writer.get_extra_info('sockname')[1]}"
+            peer = robot.name
             await robot.close()
             return peer
 
@@ -233,23 +233,43 @@ def test_a_request_at_the_wire_limits_is_computed_and_a_core_refusal_names_the_p
     assert message.startswith(f"{peer}: request 2 rejected by the core: q[2]")
 
 
-def test_a_stale_sensor_forces_delta_zero(core):
+def test_a_stale_sensor_forces_delta_zero_and_the_log_says_so_once(core, caplog):
     async def scenario():
         async with running(stream_config(staleness=0.05), core) as server:
             camera = await BinaryPeer.connect(server.sensor_port)
             frame = SkeletonFrame.from_dict({"t": 1.0, "humans": []})
             await camera.send_and_receive(Skeleton(frame, seq=1, ack=True))
             robot = await AsciiRobot.connect(server.port)
+            assert reply_of(await robot.exchange(request_line(4))).status == Status.OK
             await asyncio.sleep(0.2)  # four staleness timeouts without a frame
-            stale = reply_of(await robot.exchange(request_line(5)))
-            assert stale.status == Status.SENSOR_STALE and stale.delta == 0.0
+            for seq in (5, 6, 7):
+                stale = reply_of(await robot.exchange(request_line(seq)))
+                assert stale.status == Status.SENSOR_STALE and stale.delta == 0.0
             await camera.send_and_receive(Skeleton(frame, seq=2, ack=True))
-            fresh = reply_of(await robot.exchange(request_line(6)))
+            fresh = reply_of(await robot.exchange(request_line(8)))
             assert fresh.status == Status.OK
+            peer = robot.name
             await robot.close()
             await camera.close()
+            return peer
 
-    asyncio.run(scenario())
+    with caplog.at_level("INFO", logger="smartdevice.server"):
+        peer = asyncio.run(scenario())
+    changes = [r.getMessage() for r in caplog.records if "replies now" in r.getMessage()]
+    assert changes == [
+        f"{peer}: replies now SENSOR_STALE (status 1) (were OK)",
+        f"{peer}: replies now OK (status 0) (were SENSOR_STALE)",
+    ]
+
+
+def test_a_cell_without_a_sensor_is_named_at_start(core, caplog):
+    async def scenario():
+        async with running(make_config(), core):
+            pass
+
+    with caplog.at_level("WARNING", logger="smartdevice.server"):
+        asyncio.run(scenario())
+    assert any("sensor.source is 'none'" in r.getMessage() for r in caplog.records)
 
 
 def test_scenario_playback_in_lockstep(core, tmp_path):
