@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ import pytest
 from protocol.fields import Flags
 from smartdevice.device import Monitor
 from tools.cell import Cell, CellError
+from tools.cell.__main__ import main as cell_main
 from tools.sim.scenario import load_scenario
 
 STEP = 0.008  # [s] CB3 control frame
@@ -152,3 +154,12 @@ def test_a_stale_sensor_slows_the_arm_to_a_stop():
     assert cell.interpreter.globals["sd_status"] == 1  # SENSOR_STALE
     assert cell.interpreter.globals["sd_fault"] is False  # replies came: no halt
     assert math.isclose(cell.interpreter.globals["sd_delta"], 0.0)
+
+
+def test_plot_without_matplotlib_is_a_usage_error_before_the_run(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    picture = tmp_path / "cycle.png"
+    assert cell_main(["--plot", str(picture), "--cycles", "1"]) == 2
+    error = capsys.readouterr().err
+    assert "--plot: plots skipped: matplotlib is not installed" in error and "[plots]" in error
+    assert not picture.exists()

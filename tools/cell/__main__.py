@@ -60,6 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.cycles < 1:
         print("python -m tools.cell: --cycles must be at least 1", file=sys.stderr)
         return 2
+    if args.plot:
+        from tools.cell.plots import NO_MATPLOTLIB, plots_available
+
+        if not plots_available():  # say so before the run, not after it
+            print(f"python -m tools.cell: --plot: {NO_MATPLOTLIB}", file=sys.stderr)
+            return 2
 
     def progress(line: str) -> None:
         print(line, file=sys.stderr, flush=True)

@@ -34,6 +34,11 @@ def _pyplot():
     return plt
 
 
+def plots_available() -> bool:
+    """Whether matplotlib can be imported (the ``plots`` extra is installed)."""
+    return _pyplot() is not None
+
+
 def _window(cell, index: int | None) -> tuple[int, int, int]:
     """Trace indices [start, stop) of cycle ``index`` (default: the first with a dodge)."""
     trace = cell.trace
