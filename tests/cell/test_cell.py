@@ -152,6 +152,9 @@ def test_a_stale_sensor_slows_the_arm_to_a_stop():
     speeds = _speed(cell, start)
     assert np.all(speeds[-100:] < 1e-6)  # standing still at the end
     assert cell.interpreter.globals["sd_status"] == 1  # SENSOR_STALE
+    said = [line for _, line in cell.textmsgs if "device status" in line]
+    # Once per change: no frame yet (2), the camera's first frame (0), stale (1).
+    assert said == [f"smartdevice: device status {n}" for n in (2, 0, 1)]
     assert cell.interpreter.globals["sd_fault"] is False  # replies came: no halt
     assert math.isclose(cell.interpreter.globals["sd_delta"], 0.0)
 
