@@ -22,7 +22,13 @@ from smartdevice.sensors import make_sensor
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register ``check-config`` on the CLI's subparsers."""
     parser = subparsers.add_parser(
-        "check-config", help="validate a cell file", description=__doc__.splitlines()[0]
+        "check-config",
+        help="validate a cell file",
+        description=(
+            "Validate a cell file without serving: name the file, the key and the reason "
+            "of the first problem, build the arm model and the sensor source, and warn "
+            "about settings this machine cannot honour. Exit 0 if the cell is usable."
+        ),
     )
     parser.add_argument("file", help="cell file (YAML)")
     parser.set_defaults(func=run)

@@ -38,7 +38,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser = subparsers.add_parser(
         "replay",
         help="recompute a flight recording and report differences",
-        description=__doc__.splitlines()[0],
+        description=(
+            "Recompute every cycle of a flight recording (serve --record) from its request "
+            "and skeleton frame, and report any reply that differs. Exit 0 if none does; "
+            "1 if some do or the recording is unusable."
+        ),
     )
     parser.add_argument("file", help="recording written by serve --record")
     parser.add_argument("--config", help="cell file (default: the one named in the recording)")
