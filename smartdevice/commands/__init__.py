@@ -9,11 +9,68 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
+from collections.abc import Callable
 
 from smartdevice.config import MAX_CPU_WAKEUP_LATENCY
 from smartdevice.cpulatency import CpuLatencyRequest
 from smartdevice.errors import SmartDeviceError
+
+#: Largest TCP port number.
+MAX_PORT = 65535
+
+
+def integer_in(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``[low, high]`` (no upper bound for None).
+
+    Anything else is argparse's usage error (exit 2), which names the option; the
+    message gives the value and the range.
+    """
+    wanted = f"{low}-{high}" if high is not None else f">= {low}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer ({wanted})") from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{value} is out of range ({wanted})")
+        return value
+
+    return parse
+
+
+def number_in(
+    low: float, high: float | None = None, *, above: bool = False, unit: str = ""
+) -> Callable[[str], float]:
+    """An argparse ``type``: a finite number in ``[low, high]`` [unit], or above ``low``
+    (exclusive) with ``above``; no upper bound for None.
+
+    nan and infinities are refused: no option here means anything with them.
+    """
+    if high is not None:
+        wanted = f"[{low:g}, {high:g}]"
+    else:
+        wanted = f"> {low:g}" if above else f">= {low:g}"
+    wanted += f" {unit}" if unit else ""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number ({wanted})") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text} is not a finite number ({wanted})")
+        if value < low or (above and value == low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{value:g} is out of range ({wanted})")
+        return value
+
+    return parse
+
+
+#: An argparse ``type`` for a TCP port to listen on (0 = any free port).
+port_number = integer_in(0, MAX_PORT)
 
 
 def add_cpu_wakeup_latency(parser: argparse.ArgumentParser) -> None:

@@ -25,6 +25,7 @@ import signal
 import socket
 import sys
 
+from smartdevice.commands import integer_in, port_number
 from smartdevice.config import CellConfig, load_config
 from smartdevice.cpulatency import CPU_LATENCY_DEVICE, CpuLatencyError, CpuLatencyRequest
 from smartdevice.device import Device
@@ -43,13 +44,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     parser.add_argument("--config", help="cell file (YAML); default: the packaged UR5 cell")
     parser.add_argument("--host", help="address to listen on (default: network.host)")
-    parser.add_argument("--port", type=int, help="robot port (default: network.port; 0 = any)")
     parser.add_argument(
-        "--sensor-port", type=int, help="skeleton stream port (default: sensor.stream_port)"
+        "--port", type=port_number, help="robot port (default: network.port; 0 = any)"
+    )
+    parser.add_argument(
+        "--sensor-port",
+        type=port_number,
+        help="skeleton stream port (default: sensor.stream_port; 0 = any)",
     )
     parser.add_argument("--record", metavar="FILE", help="flight recording (msgpack)")
     parser.add_argument(
-        "--workers", type=int, default=1, help="processes sharing the robot port (default 1)"
+        "--workers",
+        type=integer_in(1),
+        default=1,
+        help="processes sharing the robot port (default 1)",
     )
     parser.set_defaults(func=run)
     return parser
@@ -189,9 +197,6 @@ def hold_cpu_wakeup_latency(
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``smartdevice serve``."""
-    if args.workers < 1:
-        print("smartdevice serve: --workers must be at least 1", file=sys.stderr)
-        return 2
     latency = None
     try:
         # Held by this process for the whole service, workers included: the limit is
