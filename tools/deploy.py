@@ -244,6 +244,34 @@ def _override(text: str) -> tuple[str, str]:
     return name.strip(), value.strip()
 
 
+#: The ports ``--port-offset`` moves.
+_OFFSET_PORTS = (DASHBOARD_PORT, PRIMARY_PORT, SECONDARY_PORT)
+
+#: Largest TCP port number.
+MAX_PORT = 65535
+
+
+def _integer(text: str, low: int, high: int, wanted: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer ({wanted})") from None
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"{value} is out of range ({wanted})")
+    return value
+
+
+def _port(text: str) -> int:
+    """A port to connect to: 1-65535 (0 is not a port a controller listens on)."""
+    return _integer(text, 1, MAX_PORT, f"1-{MAX_PORT}")
+
+
+def _port_offset(text: str) -> int:
+    """``--port-offset N``: an integer that keeps every port it moves in 1-65535."""
+    low, high = 1 - min(_OFFSET_PORTS), MAX_PORT - max(_OFFSET_PORTS)
+    return _integer(text, low, high, f"{low} to {high}: every UR port stays in 1-{MAX_PORT}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m tools.deploy`` parser (separate from ``main`` for tests)."""
     parser = argparse.ArgumentParser(
@@ -251,10 +279,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("file", metavar="FILE.script", help="the program")
     parser.add_argument("--robot", required=True, metavar="HOST", help="controller address")
-    parser.add_argument("--port-offset", type=int, default=0, help="added to every UR port")
+    parser.add_argument(
+        "--port-offset", type=_port_offset, default=0, help="added to every UR port"
+    )
     for name in ("dashboard", "primary", "secondary"):
         parser.add_argument(
-            f"--{name}-port", type=int, default=None, help=f"the {name} port (overrides the offset)"
+            f"--{name}-port",
+            type=_port,
+            default=None,
+            help=f"the {name} port (overrides the offset)",
         )
     parser.add_argument(
         "--set", type=_override, action="append", default=[], metavar="NAME=VALUE",

@@ -129,6 +129,21 @@ def _override(text: str) -> tuple[str, object]:
         ) from None
 
 
+def _port_offset(text: str) -> int:
+    """``--port-offset N``: an integer that keeps every UR port in 1-65535."""
+    from tools.fakeur.ports import BASE_PORTS, MAX_PORT_OFFSET  # imports the robot: lazily
+
+    low = 1 - min(BASE_PORTS.values())  # port 0 would mean "any free port"
+    wanted = f"{low} to {MAX_PORT_OFFSET}: every UR port stays in 1-65535"
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer ({wanted})") from None
+    if not low <= value <= MAX_PORT_OFFSET:
+        raise argparse.ArgumentTypeError(f"{value} is out of range ({wanted})")
+    return value
+
+
 async def _serve(args: argparse.Namespace) -> int:
     import json
     import signal
@@ -191,7 +206,7 @@ def add_serve_parser(subparsers) -> None:
     parser.add_argument("--scenario", help="a tools.sim scenario (its arm and operator)")
     parser.add_argument("--seed", type=int, default=0, help="operator seed of --scenario")
     parser.add_argument(
-        "--port-offset", type=int, default=0, help="added to every UR port (29999+N ...)"
+        "--port-offset", type=_port_offset, default=0, help="added to every UR port (29999+N ...)"
     )
     parser.add_argument(
         "--free-ports", action="store_true", help="bind every port to a free one (tests)"
