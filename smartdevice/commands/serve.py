@@ -122,6 +122,33 @@ def _worker(args: argparse.Namespace, ready: multiprocessing.Queue, log_level: i
         ready.put(str(error))
 
 
+def _bind_error(host: str, port: int, error: OSError) -> ServerError:
+    """``error`` of binding ``(host, port)``, worded as a single process's server words
+    it (asyncio's message), so that ``--workers`` does not change what the log says."""
+    if isinstance(error, socket.gaierror):
+        return ServerError(f"cannot listen on {host}: {error.strerror}")
+    reason = (error.strerror or str(error)).lower()
+    return ServerError(
+        f"cannot listen on {host}: error while attempting to bind on address "
+        f"{(host, port)!r}: {reason}"
+    )
+
+
+def _reserve_port(host: str, port: int) -> socket.socket:
+    """The robot port of ``--workers``, held until the workers listen on it: a socket
+    bound with SO_REUSEPORT (never listening, so it takes no clients; port 0 picks one
+    free port for all workers). ServerError if the address cannot be had.
+    """
+    probe = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
+    try:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        probe.bind((host, port))
+    except OSError as error:
+        probe.close()
+        raise _bind_error(host, port, error) from None
+    return probe
+
+
 def _run_workers(args: argparse.Namespace, config: CellConfig) -> int:
     """Spawn the workers on one shared port, wait for a signal, stop them."""
     if config.sensor.source == "stream" or args.record:
@@ -133,10 +160,7 @@ def _run_workers(args: argparse.Namespace, config: CellConfig) -> int:
         return 2
     host = args.host if args.host is not None else config.network.host
     port = args.port if args.port is not None else config.network.port
-    # Pick the port once for all workers; the probe never listens, so it takes no clients.
-    probe = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
-    probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-    probe.bind((host, port))
+    probe = _reserve_port(host, port)
     args.port = probe.getsockname()[1]
     context = multiprocessing.get_context("spawn")
     ready = context.Queue()
