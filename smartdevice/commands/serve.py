@@ -137,9 +137,29 @@ def _bind_error(host: str, port: int, error: OSError) -> ServerError:
 def _reserve_port(host: str, port: int) -> socket.socket:
     """The robot port of ``--workers``, held until the workers listen on it: a socket
     bound with SO_REUSEPORT (never listening, so it takes no clients; port 0 picks one
-    free port for all workers). ServerError if the address cannot be had.
+    free port for all workers). ServerError if the address is in use, as a single
+    process's bind would say, even if its listeners share it with SO_REUSEPORT.
     """
-    probe = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:
+        # SO_REUSEPORT alone would join another daemon's workers on this port without a
+        # word, and the kernel would then split the robots between two daemons. So the
+        # address is first bound as a single process binds it (asyncio: SO_REUSEADDR, so
+        # an earlier run's connections in TIME_WAIT do not count; IPv6 only on an IPv6
+        # address), which fails if anyone listens there. It must be closed before the
+        # probe binds: the probe and the workers could not share the port with it.
+        with socket.socket(family) as check:
+            check.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if family == socket.AF_INET6:
+                check.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            check.bind((host, port))
+            port = check.getsockname()[1]  # port 0: the free port found, for the probe
+        # From here the probe holds the port: the probe has no SO_REUSEADDR, so another
+        # daemon's check fails on it too. Only a second daemon checking in the
+        # microseconds between the two binds could still get in.
+        probe = socket.socket(family)
+    except OSError as error:
+        raise _bind_error(host, port, error) from None
     try:
         probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
         probe.bind((host, port))

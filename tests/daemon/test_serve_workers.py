@@ -4,6 +4,7 @@ error and exit status as a single process, never a second daemon on the port."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -20,6 +21,18 @@ def serve(*options: str) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+def stop(process: subprocess.Popen) -> None:
+    """End a daemon still running. SIGTERM first: a daemon killed outright would leave
+    its workers running, and their copies of its pipes would never reach EOF."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
 def test_a_port_in_use_reads_the_same_with_and_without_workers():
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -33,3 +46,38 @@ def test_a_port_in_use_reads_the_same_with_and_without_workers():
     )
     assert (single.returncode, single.stdout, single.stderr) == (1, "", expected)
     assert (workers.returncode, workers.stdout, workers.stderr) == (1, "", expected)
+
+
+def test_a_second_daemon_with_workers_refuses_the_port_of_the_first():
+    # Both would bind with SO_REUSEPORT, which lets them share the port: the kernel would
+    # split the robots between them. The second must see the port as in use.
+    first = subprocess.Popen(
+        [sys.executable, "-m", "smartdevice", "serve", "--port", "0", "--workers", "2"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    second = None
+    try:
+        line = first.stdout.readline()
+        assert line.startswith("serving robot port 127.0.0.1:") and "2 workers" in line, line
+        port = line.split()[3].split(":")[1]
+        second = subprocess.Popen(
+            [sys.executable, "-m", "smartdevice", "serve", "--port", port, "--workers", "2"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+        )  # fmt: skip
+        out, err = second.communicate(timeout=15)
+        assert (second.returncode, out) == (1, ""), err
+        assert err == (
+            f"smartdevice serve: cannot listen on 127.0.0.1: error while attempting to bind "
+            f"on address ('127.0.0.1', {port}): address already in use\n"
+        )
+        # The first daemon still has the port, and every robot.
+        with socket.create_connection(("127.0.0.1", int(port)), timeout=5) as robot:
+            robot.sendall(b"HELLO 1\n")
+            assert robot.recv(100) == b"(1, 0, 17)\n"
+        first.send_signal(signal.SIGTERM)
+        assert first.wait(timeout=2.5) == 0
+    finally:
+        for process in (first, second):
+            if process is not None:
+                stop(process)
+    assert "Traceback" not in first.stderr.read()
