@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from smartdevice.commands import add_cpu_wakeup_latency, cpu_wakeup_latency_held
+from protocol.skeleton import MAX_HUMANS
+from smartdevice.commands import add_cpu_wakeup_latency, cpu_wakeup_latency_held, integer_in
 from smartdevice.config import load_config
 from smartdevice.core import AvoidanceCore
 from smartdevice.errors import SmartDeviceError
@@ -42,21 +43,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "cycle", help="per-cycle latency: back-to-back, paced at 33 Hz, against a reference"
     )
     parser.add_argument("--config", help="cell file (default: the packaged UR5 cell)")
-    parser.add_argument("--humans", type=int, default=1, help="humans per cycle (default 1)")
-    parser.add_argument("--cycles", type=int, default=2000, help="cycles (default 2000)")
+    parser.add_argument(
+        "--humans",
+        type=integer_in(0, MAX_HUMANS),
+        default=1,
+        help=f"humans per cycle, 0-{MAX_HUMANS} (default 1)",
+    )
+    parser.add_argument("--cycles", type=integer_in(1), default=2000, help="cycles (default 2000)")
     parser.add_argument(
         "--paced-cycles",
-        type=int,
+        type=integer_in(1),
         default=None,
         help="ticks of the paced run (default: --cycles; 30 ms each, half pre-warmed)",
     )
     parser.add_argument(
         "--baseline-cycles",
-        type=int,
+        type=integer_in(0),
         default=30,
-        help="cycles of the reference run (default 30; it is slow)",
+        help="cycles of the reference run (default 30; it is slow; 0 skips it)",
     )
-    parser.add_argument("--seed", type=int, default=1, help="random seed")
+    parser.add_argument("--seed", type=integer_in(0), default=1, help="random seed (>= 0)")
     parser.add_argument(
         "--normalise-rows",
         action="store_true",
@@ -142,9 +148,6 @@ def paced_run(
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark and print its JSON; 2 on a usage error."""
-    if args.humans < 0 or args.cycles < 1 or args.baseline_cycles < 0:
-        print("smartdevice bench cycle: error: counts must be positive", file=sys.stderr)
-        return 2
     latency = cpu_wakeup_latency_held(args.cpu_wakeup_latency, "smartdevice bench cycle")
     if latency is None:
         return 2

@@ -42,8 +42,14 @@ from pathlib import Path
 from protocol import ascii
 from protocol.fields import Flags
 from protocol.messages import Hello, Reply, Request, Welcome
+from protocol.skeleton import MAX_HUMANS
 from protocol.status import Status
-from smartdevice.commands import add_cpu_wakeup_latency, cpu_wakeup_latency_held
+from smartdevice.commands import (
+    add_cpu_wakeup_latency,
+    cpu_wakeup_latency_held,
+    integer_in,
+    number_in,
+)
 from smartdevice.config import MAX_BUSY_POLL, MAX_PREWARM_LEAD, NetworkConfig
 from smartdevice.eventloop import new_event_loop, wait_for_signal
 
@@ -60,6 +66,9 @@ TARGET = (0.3, -0.45, 0.25, 0.0, 3.1416, 0.0)
 #: The daemon's default ``network.prewarm_lead`` [s].
 DEFAULT_PREWARM_LEAD = NetworkConfig().prewarm_lead
 FLAGS = int(Flags.SCALING_ENABLED | Flags.DODGE_ENABLED | Flags.MOVING)
+#: Most controllers: the daemon's ``network.max_clients`` is at most 1024, and the bench
+#: gives it 4 more than the controllers (``write_scenario``).
+MAX_CONTROLLERS = 1024 - 4
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -67,28 +76,51 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser = subparsers.add_parser(
         "load", help="N simulated controllers against one daemon", description=__doc__
     )
-    parser.add_argument("--controllers", type=int, default=30, help="number of controllers")
-    parser.add_argument("--rate", type=float, default=33.0, help="cycle rate per controller [Hz]")
-    parser.add_argument("--seconds", type=float, default=10.0, help="measured duration [s]")
-    parser.add_argument("--humans", type=int, default=1, help="humans in view (1-8)")
     parser.add_argument(
-        "--workers", type=int, default=1, help="daemon worker processes (serve --workers)"
+        "--controllers",
+        type=integer_in(1, MAX_CONTROLLERS),
+        default=30,
+        help="number of controllers",
+    )
+    parser.add_argument(
+        "--rate",
+        type=number_in(0.0, above=True, unit="Hz"),
+        default=33.0,
+        help="cycle rate per controller [Hz]",
+    )
+    parser.add_argument(
+        "--seconds",
+        type=number_in(0.0, above=True, unit="s"),
+        default=10.0,
+        help="measured duration [s]",
+    )
+    parser.add_argument(
+        "--humans",
+        type=integer_in(1, MAX_HUMANS),
+        default=1,
+        help=f"humans in view (1-{MAX_HUMANS})",
+    )
+    parser.add_argument(
+        "--workers",
+        type=integer_in(1),
+        default=1,
+        help="daemon worker processes (serve --workers)",
     )
     parser.add_argument(
         "--prewarm-lead",
-        type=float,
+        type=number_in(0.0, MAX_PREWARM_LEAD, unit="s"),
         default=DEFAULT_PREWARM_LEAD,
         help="the daemon's network.prewarm_lead [s] (0 = off; default %(default)s)",
     )
     parser.add_argument(
         "--busy-poll",
-        type=float,
+        type=number_in(0.0, MAX_BUSY_POLL, unit="s"),
         default=0.0,
         help="the daemon's network.busy_poll [s] (default 0: off)",
     )
     parser.add_argument(
         "--client-busy-poll",
-        type=float,
+        type=number_in(0.0, MAX_BUSY_POLL, unit="s"),
         default=0.0,
         help="the controllers' loop busy-polls this long [s], as a real-time controller "
         "does instead of sleeping between its send and the reply (default 0: off)",
@@ -389,20 +421,7 @@ def _measure(server: tuple[subprocess.Popen, int], args: argparse.Namespace) -> 
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``smartdevice bench load``."""
-    if args.controllers < 1 or args.rate <= 0 or args.seconds <= 0 or not 1 <= args.humans <= 8:
-        print(
-            "bench load: need controllers >= 1, rate > 0, seconds > 0, 1-8 humans", file=sys.stderr
-        )
-        return 2
-    if not 0.0 <= args.prewarm_lead <= MAX_PREWARM_LEAD:
-        print(f"bench load: --prewarm-lead must be in [0, {MAX_PREWARM_LEAD}] s", file=sys.stderr)
-        return 2
-    if not (
-        0.0 <= args.busy_poll <= MAX_BUSY_POLL and 0.0 <= args.client_busy_poll <= MAX_BUSY_POLL
-    ):
-        print(f"bench load: busy polls must be in [0, {MAX_BUSY_POLL}] s", file=sys.stderr)
-        return 2
+    """Entry point of ``smartdevice bench load`` (argparse has checked every number)."""
     # Machine-wide: the daemon's, the controllers' and the floor's CPUs alike.
     latency = cpu_wakeup_latency_held(args.cpu_wakeup_latency, "bench load")
     if latency is None:
