@@ -17,16 +17,22 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import copy
 import json
+import math
 import os
 import platform
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from smartdevice.config import config_from_dict, default_config_path
+from smartdevice.errors import ConfigError
 from tools.bench.stats import wilcoxon_greater
-from tools.cell import Cell, CellError
+from tools.cell import Cell, CellError, device_config_data
 
 #: The paper's figures (Section 4): mean and standard deviation of the cycle [s].
 PAPER = {
@@ -35,8 +41,13 @@ PAPER = {
     "smart": {"mean_cycle_s": 9.47, "sd_cycle_s": 1.29, "overhead": 0.32},
 }
 
-#: Sweepable script constants (first-level constants of smartmove.script).
-SCRIPT_KEYS = ("SD_DELTA_THRESHOLD", "SD_MAX_DODGES", "SD_STOP_ACCEL")
+#: Sweepable script constants (first-level constants of smartmove.script): whether a
+#: value fits, and what fits, for the usage error.
+SCRIPT_KEYS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "SD_DELTA_THRESHOLD": (lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]"),
+    "SD_MAX_DODGES": (lambda v: isinstance(v, int) and v >= 0, "an integer >= 0"),
+    "SD_STOP_ACCEL": (lambda v: v > 0.0, "a number > 0 [m/s^2]"),
+}
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -48,8 +59,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--plots", metavar="DIR", help="write the figures' PNGs here")
     parser.add_argument(
         "--sweep",
+        type=parse_sweep,
         metavar="KEY=V1,V2,...",
-        help="vary one smart-mode parameter (config key or SD_* script constant)",
+        help="vary one smart-mode parameter (a config key SECTION.KEY[.SUBKEY], several "
+        f"joined by +, or a script constant: {', '.join(SCRIPT_KEYS)}); every value is "
+        "checked before any run",
     )
     parser.set_defaults(func=run)
 
@@ -73,13 +87,20 @@ def _mode_figures(summary: dict[str, Any], nominal_mean: float) -> dict[str, Any
 
 
 def _parse_value(text: str) -> Any:
-    lowered = text.strip().lower()
+    """A sweep value: a bool, an int, a float, else the text itself (a config key may take
+    a string; the config, or the script constant's check, says whether it fits)."""
+    text = text.strip()
+    lowered = text.lower()
     if lowered in ("true", "false"):
         return lowered == "true"
     try:
         return int(text)
     except ValueError:
+        pass
+    try:
         return float(text)
+    except ValueError:
+        return text
 
 
 def _set_key(data: dict[str, Any], dotted: str, value: Any) -> None:
@@ -96,12 +117,87 @@ def _set_key(data: dict[str, Any], dotted: str, value: Any) -> None:
         node[parts[-1]] = value
 
 
-def _smart_cell(cycles: int, seed: int, key: str | None, value: Any, **options: Any) -> Cell:
-    if key is None:
-        return Cell("smart", cycles, seed, **options)
-    if key in SCRIPT_KEYS:
-        return Cell("smart", cycles, seed, script_overrides={key: value}, **options)
-    return Cell("smart", cycles, seed, config_patch=lambda d: _set_key(d, key, value), **options)
+@dataclass(frozen=True, slots=True)
+class Sweep:
+    """A ``--sweep KEY=V1,V2,...`` whose every key and value has been checked: ``key`` as
+    given, its ``+``-joined parts split into script constants and config keys."""
+
+    key: str
+    values: tuple[Any, ...]
+    script_keys: tuple[str, ...]
+    config_keys: tuple[str, ...]
+
+    def cell(self, cycles: int, seed: int, value: Any, **options: Any) -> Cell:
+        """The smart cell with ``value`` for every part of the key."""
+        overrides = {name: value for name in self.script_keys}
+        patch = None
+        if self.config_keys:
+            joined = "+".join(self.config_keys)
+
+            def patch(data: dict[str, Any]) -> None:
+                _set_key(data, joined, value)
+
+        return Cell(
+            "smart", cycles, seed, script_overrides=overrides, config_patch=patch, **options
+        )
+
+
+def _script_value_problem(name: str, value: Any) -> str | None:
+    fits, wanted = SCRIPT_KEYS[name]
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if not number or not math.isfinite(value) or not fits(value):
+        return f"must be {wanted}"
+    return None
+
+
+def parse_sweep(text: str) -> Sweep:
+    """``--sweep KEY=V1,V2,...`` checked before any run: every part of the key is a script
+    constant of ``SCRIPT_KEYS`` or a config key, and every value parses and is accepted
+    (by the script constant's range, or by the config of the smart cell with the value
+    set). An argparse ``type``: a problem is a usage error naming the argument, the key
+    and the reason.
+    """
+    key, _, values_text = text.partition("=")
+    key = key.strip()
+
+    def problem(reason: str) -> argparse.ArgumentTypeError:
+        return argparse.ArgumentTypeError(f"{text!r}: {reason}")
+
+    values = tuple(_parse_value(v) for v in values_text.split(",") if v.strip())
+    if not key or not values:
+        raise problem("expected KEY=V1,V2,... with at least one value")
+    parts = key.split("+")
+    script_keys = tuple(part for part in parts if part in SCRIPT_KEYS)
+    config_keys = tuple(part for part in parts if part not in SCRIPT_KEYS)
+    for part in config_keys:
+        if part.startswith("SD_"):
+            raise problem(
+                f"{part}: not a sweepable script constant (those are {', '.join(SCRIPT_KEYS)})"
+            )
+        fields = part.split(".")
+        if len(fields) < 2 or not all(fields):
+            raise problem(
+                f"{part}: expected a config key SECTION.KEY[.SUBKEY] or a script constant "
+                f"({', '.join(SCRIPT_KEYS)})"
+            )
+    # The smart cell's own device config (the scenario's settings over the packaged
+    # default), as Cell builds it: what the runs would start from.
+    base = device_config_data(Cell("smart", 1).scenario) if config_keys else {}
+    for value in values:
+        for name in script_keys:
+            reason = _script_value_problem(name, value)
+            if reason is not None:
+                raise problem(f"{name} = {value!r}: {reason}")
+        if config_keys:
+            data = copy.deepcopy(base)
+            _set_key(data, "+".join(config_keys), value)
+            try:
+                config_from_dict(data, "--sweep", default_config_path().parent)
+            except ConfigError as error:
+                raise problem(
+                    f"{'+'.join(config_keys)} = {value!r}: {error.key}: {error.reason}"
+                ) from None
+    return Sweep(key, values, script_keys, config_keys)
 
 
 def machine() -> dict[str, Any]:
@@ -138,24 +234,23 @@ async def paper(cycles: int, seed: int, trace: bool) -> tuple[dict[str, Any], Ce
     return figures, smart_cell if trace else None
 
 
-async def sweep(cycles: int, seed: int, spec: str) -> dict[str, Any]:
-    """Smart-mode overhead for each value of one parameter, against one nominal run."""
-    key, _, values_text = spec.partition("=")
-    if not values_text:
-        raise CellError(f"--sweep {spec!r}: expected KEY=V1,V2,...")
-    values = [_parse_value(v) for v in values_text.split(",") if v.strip()]
+async def sweep(cycles: int, seed: int, spec: Sweep) -> dict[str, Any]:
+    """Smart-mode overhead for each value of one parameter, against one nominal run.
+
+    A row whose run fails (the robot stuck, say) holds the error: that is a result.
+    """
     nominal = await Cell("nominal", cycles, seed).run()
     base = nominal["mean_cycle_s"]
     rows = []
-    for value in values:
-        _progress(f"sweep {key} = {value}")
+    for value in spec.values:
+        _progress(f"sweep {spec.key} = {value}")
         try:
-            summary = await _smart_cell(cycles, seed, key, value, progress=_progress).run()
+            summary = await spec.cell(cycles, seed, value, progress=_progress).run()
         except CellError as error:
             rows.append({"value": value, "error": str(error)})
             continue
         rows.append({"value": value, **_mode_figures(summary, base)})
-    return {"sweep": key, "cycles": cycles, "seed": seed, "nominal_mean_cycle_s": base,
+    return {"sweep": spec.key, "cycles": cycles, "seed": seed, "nominal_mean_cycle_s": base,
             "rows": rows}  # fmt: skip
 
 
