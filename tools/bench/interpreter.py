@@ -13,7 +13,8 @@ import asyncio
 import json
 import time
 
-from tools.fakeur.interpreter import STEP_CB3, Interpreter
+from smartdevice.commands import number_in
+from tools.fakeur.interpreter import ALLOWED_STEPS, STEP_CB3, Interpreter
 from tools.fakeur.still_arm import StillArm
 from urscript.parser import parse
 
@@ -105,7 +106,16 @@ def add_parser(subparsers) -> None:
     parser = subparsers.add_parser("interpreter", help="interpreter speed on a servo loop")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument(
-        "--seconds", type=float, default=DEFAULT_SIM_SECONDS, help="simulated duration [s]"
+        "--seconds",
+        type=number_in(0.0, above=True, unit="s"),
+        default=DEFAULT_SIM_SECONDS,
+        help="simulated duration [s]",
     )
-    parser.add_argument("--step", type=float, default=STEP_CB3, help="control frame [s]")
+    parser.add_argument(
+        "--step",
+        type=float,
+        choices=ALLOWED_STEPS,
+        default=STEP_CB3,
+        help="control frame [s]: 0.008 (CB3, default) or 0.002 (e-Series)",
+    )
     parser.set_defaults(func=command)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from smartdevice.commands import integer_in
 from smartdevice.config import config_from_dict, default_config_path
 from smartdevice.errors import ConfigError
 from tools.bench.stats import wilcoxon_greater
@@ -53,8 +54,15 @@ SCRIPT_KEYS: dict[str, tuple[Callable[[Any], bool], str]] = {
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``paper``."""
     parser = subparsers.add_parser("paper", help=__doc__.splitlines()[0], description=__doc__)
-    parser.add_argument("--cycles", type=int, default=100, help="cycles per mode (100)")
-    parser.add_argument("--seed", type=int, default=0, help="operator and recovery seed")
+    parser.add_argument(
+        "--cycles",
+        type=integer_in(2),  # the paired test needs two
+        default=100,
+        help="cycles per mode, at least 2 (100)",
+    )
+    parser.add_argument(
+        "--seed", type=integer_in(0), default=0, help="operator and recovery seed (>= 0)"
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--plots", metavar="DIR", help="write the figures' PNGs here")
     parser.add_argument(
@@ -270,9 +278,6 @@ def _table(figures: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark; print the figures."""
-    if args.cycles < 2:
-        print("tools.bench paper: --cycles must be at least 2", file=sys.stderr)
-        return 2
     try:
         if args.sweep:
             result = asyncio.run(sweep(args.cycles, args.seed, args.sweep))
