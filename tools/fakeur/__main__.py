@@ -1,15 +1,26 @@
-"""``python -m tools.fakeur run FILE.script [--step 0.008|0.002] [--realtime]`` and
+"""``python -m tools.fakeur run FILE.script [--step 0.008|0.002] [--realtime]
+[--arm still|sim [--model M]]`` and
 ``python -m tools.fakeur serve [--host H] [--model M] [--port-offset N] ...``.
 
-Runs a URScript program on the fake controller against an arm that holds still. Every
-``textmsg`` prints exactly one line on stdout (a line break inside its text shows as
-``\\n``) and nothing else goes there; popups, logs and errors go to stderr. Exit status:
+``run`` runs a URScript program on the fake controller. By default the arm holds still
+(``StillArm``): it records every motion command and never moves, and its inverse
+kinematics solves only the pose it holds. That is deliberate: the interpreter's tests
+and programs that compute and print need no arm model, and it starts at once. A program
+that moves the arm somewhere (``get_inverse_kin`` of another pose, ``movel`` then
+``get_actual_tcp_pose``) needs ``--arm sim``: the simulated UR arm of ``tools.sim``
+(``--model``, default UR5), with UR's trapezoidal ``movej``/``movel``, ``servoj`` and
+closed-form inverse kinematics; there is no operator and no device (the whole cell is
+``python -m tools.cell``; a program that talks to the device runs on the fake UR's
+ports: ``serve`` here, then ``python -m tools.deploy``). Every ``textmsg`` prints
+exactly one line on stdout (a line break inside its text shows as ``\\n``) and nothing
+else goes there; popups, logs and errors go to stderr. Exit status:
 
 - 0: the program ended or halted;
 - 1: a syntax, check or runtime error (reported as ``FILE:LINE:COL: message``);
 - 2: bad command-line usage;
 - 3: a blocking popup suspended the program and nothing can dismiss it here (a real
-  pendant would wait for a person; the runner ends the run instead of hanging).
+  pendant would wait for a person; the runner ends the run instead of hanging);
+- 130: interrupted (SIGINT, Ctrl-C), for a program that runs until stopped.
 
 ``serve`` is a fake UR on UR's own ports (``tools.fakeur.ports``) around the simulated
 arm (``tools.sim``): it prints one JSON line ``{"ports": {...}, "host": ...}`` on stdout
@@ -27,6 +38,7 @@ import logging
 import sys
 from collections.abc import Callable
 
+from tools.fakeur.arm import Arm, ArmError
 from tools.fakeur.errors import ScriptRuntimeError
 from tools.fakeur.interpreter import ALLOWED_STEPS, STEP_CB3, Interpreter, Popup
 from tools.fakeur.still_arm import StillArm
@@ -38,6 +50,24 @@ EXIT_OK = 0
 EXIT_SCRIPT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_BLOCKING_POPUP = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
+
+#: What the still arm's failed inverse kinematics adds: the arm that would have moved.
+STILL_ARM_HINT = (
+    "`run` holds the arm still and solves only the pose it holds; "
+    "--arm sim runs the program on the simulated arm"
+)
+
+
+class RunStillArm(StillArm):
+    """The still arm of ``run``: a pose it cannot solve says which arm would move there."""
+
+    def inverse_kin(self, pose, *args, **kwargs) -> list[float]:
+        """The held joints for the held pose; else ArmError naming ``--arm sim``."""
+        try:
+            return super().inverse_kin(pose, *args, **kwargs)
+        except ArmError as error:
+            raise ArmError(f"{error}; {STILL_ARM_HINT}") from None
 
 
 def _print_popup(popup: Popup) -> None:
@@ -52,8 +82,31 @@ def _print_textmsg(line: str) -> None:
     sys.stdout.flush()
 
 
+def _run_arm(args: argparse.Namespace) -> Arm | None:
+    """The arm ``run`` asked for; None after a usage error on stderr."""
+    if args.arm == "still":
+        if args.model is not None:
+            print(
+                "python -m tools.fakeur run: error: --model is the simulated arm's: "
+                "give --arm sim too",
+                file=sys.stderr,
+            )
+            return None
+        return RunStillArm()
+    from tools.sim import SimArm, SimError  # pinocchio: only for the simulated arm
+
+    try:
+        return SimArm(args.model or "UR5")
+    except SimError as error:  # an unknown model
+        print(f"python -m tools.fakeur run: error: --model: {error}", file=sys.stderr)
+        return None
+
+
 def run_command(args: argparse.Namespace) -> int:
     """The ``run`` subcommand: run one script; return the exit status."""
+    arm = _run_arm(args)
+    if arm is None:
+        return EXIT_USAGE
     try:
         with open(args.file, encoding="utf-8") as handle:
             source = handle.read()
@@ -64,7 +117,7 @@ def run_command(args: argparse.Namespace) -> int:
         interpreter = Interpreter.from_source(
             source,
             args.file,
-            StillArm(),
+            arm,
             step=args.step,
             realtime=args.realtime,
             on_textmsg=_print_textmsg,
@@ -74,7 +127,14 @@ def run_command(args: argparse.Namespace) -> int:
     except (URScriptError, ScriptRuntimeError) as err:
         print(err.render(), file=sys.stderr)
         return EXIT_SCRIPT_ERROR
-    result = asyncio.run(interpreter.run())
+    try:
+        result = asyncio.run(interpreter.run())
+    except KeyboardInterrupt:  # a program that runs until stopped (a task loop)
+        print(
+            f"{args.file}: interrupted at {interpreter.sim_time:.3f} s simulated",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     logger.info(
         "%s after %.3f s simulated (%d frames)", result.status, result.sim_time, result.frames
     )
@@ -100,8 +160,30 @@ def _step(text: str) -> float:
 
 def add_run_parser(subparsers) -> None:
     """Register ``run``."""
-    parser = subparsers.add_parser("run", help="run a URScript program (textmsg on stdout)")
+    parser = subparsers.add_parser(
+        "run",
+        help="run a URScript program (textmsg on stdout)",
+        description="Run a URScript program; every textmsg is one line on stdout. The arm "
+        "holds still unless --arm sim: it records motions, never moves, and its inverse "
+        "kinematics solves only the pose it holds, so a program that moves the arm "
+        "somewhere (get_inverse_kin of another pose) needs --arm sim. There is no "
+        "operator and no device: a program that talks to the device runs on the fake "
+        "UR's ports (`serve`, then `python -m tools.deploy`); the whole cell is "
+        "`python -m tools.cell`.",
+    )
     parser.add_argument("file", metavar="FILE.script", help="the program")
+    parser.add_argument(
+        "--arm",
+        choices=("still", "sim"),
+        default="still",
+        help="still (default: holds still, starts at once) or sim (the simulated UR arm "
+        "of tools.sim, which moves)",
+    )
+    parser.add_argument(
+        "--model",
+        help="the simulated arm's model with --arm sim: UR3, UR5 (default), UR10 (CB3) or "
+        "UR3e, UR5e, UR10e, UR16e",
+    )
     parser.add_argument(
         "--step",
         type=_step,
