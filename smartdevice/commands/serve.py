@@ -113,6 +113,10 @@ def _run_loop(
 
 def _worker(args: argparse.Namespace, ready: multiprocessing.Queue, log_level: int) -> None:
     """One worker process of ``--workers N`` (spawned: imports and builds its own core)."""
+    # The parent blocks SIGINT and SIGTERM to sigwait for them, and a spawned process
+    # inherits that mask: blocked, the parent's SIGTERM never reached the server's
+    # graceful close (goodbyes to the clients) and the worker waited to be killed.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     logging.basicConfig(
         level=log_level, format="%(asctime)s %(levelname)s %(processName)s %(name)s: %(message)s"
     )

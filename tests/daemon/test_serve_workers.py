@@ -10,6 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from protocol import binary
+from protocol.messages import Hello, Welcome
+from protocol.status import Status
+
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
@@ -81,3 +85,33 @@ def test_a_second_daemon_with_workers_refuses_the_port_of_the_first():
             if process is not None:
                 stop(process)
     assert "Traceback" not in first.stderr.read()
+
+
+def test_sigterm_closes_the_workers_clients_with_a_goodbye():
+    # As a single process does: every client is told SHUTTING_DOWN, not just dropped
+    # when the parent gives up on a worker and kills it.
+    daemon = subprocess.Popen(
+        [sys.executable, "-m", "smartdevice", "serve", "--port", "0", "--workers", "2"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
+    )  # fmt: skip
+    peers = []
+    try:
+        line = daemon.stdout.readline()
+        assert "2 workers" in line, line
+        port = int(line.split()[3].split(":")[1])
+        for _ in range(4):  # the kernel spreads them over both workers
+            peer = socket.create_connection(("127.0.0.1", port), timeout=5)
+            peer.sendall(binary.encode(Hello()))
+            assert binary.decode(peer.recv(100)[4:]) == Welcome()
+            peers.append(peer)
+        daemon.send_signal(signal.SIGTERM)
+        assert daemon.wait(timeout=2.0) == 0
+        for peer in peers:
+            goodbye = peer.recv(1000)
+            assert goodbye, "closed without a goodbye"
+            assert binary.decode(goodbye[4:]).status == Status.SHUTTING_DOWN
+    finally:
+        for peer in peers:
+            peer.close()
+        stop(daemon)
+    assert "Traceback" not in daemon.stderr.read()
