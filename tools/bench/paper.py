@@ -9,8 +9,9 @@ Wilcoxon signed-rank, H1: PFL cycles are longer).
 
 ``--sweep KEY=V1,V2,...`` varies one parameter of the smart mode (a device config key
 such as ``timing.delta_t`` or ``human.speed.forearm``, several joined by ``+`` to move
-together, or the script constant ``SD_DELTA_THRESHOLD``) and reports the overhead of
-each value against one nominal run.
+together, or a script constant of ``SCRIPT_KEYS`` such as ``SD_DELTA_THRESHOLD``) and
+reports the overhead of each value against one nominal run. The argument is checked
+whole before any run (``parse_sweep``): a bad key or value is a usage error.
 """
 
 from __future__ import annotations
