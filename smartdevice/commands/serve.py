@@ -25,6 +25,7 @@ import signal
 import socket
 import sys
 
+from smartdevice.commands import integer_in, port_number
 from smartdevice.config import CellConfig, load_config
 from smartdevice.cpulatency import CPU_LATENCY_DEVICE, CpuLatencyError, CpuLatencyRequest
 from smartdevice.device import Device
@@ -43,9 +44,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     parser.add_argument("--config", help="cell file (YAML); default: the packaged UR5 cell")
     parser.add_argument("--host", help="address to listen on (default: network.host)")
-    parser.add_argument("--port", type=int, help="robot port (default: network.port; 0 = any)")
     parser.add_argument(
-        "--sensor-port", type=int, help="skeleton stream port (default: sensor.stream_port)"
+        "--port", type=port_number, help="robot port (default: network.port; 0 = any)"
+    )
+    parser.add_argument(
+        "--sensor-port",
+        type=port_number,
+        help="skeleton stream port (default: sensor.stream_port; 0 = any)",
     )
     parser.add_argument(
         "--record",
@@ -59,7 +64,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="start a new recording file (the full one renamed) at this size [MB]",
     )
     parser.add_argument(
-        "--workers", type=int, default=1, help="processes sharing the robot port (default 1)"
+        "--workers",
+        type=integer_in(1),
+        default=1,
+        help="processes sharing the robot port (default 1)",
     )
     parser.set_defaults(func=run)
     return parser
@@ -129,6 +137,10 @@ def _run_loop(
 
 def _worker(args: argparse.Namespace, ready: multiprocessing.Queue, log_level: int) -> None:
     """One worker process of ``--workers N`` (spawned: imports and builds its own core)."""
+    # The parent blocks SIGINT and SIGTERM to sigwait for them, and a spawned process
+    # inherits that mask: blocked, the parent's SIGTERM never reached the server's
+    # graceful close (goodbyes to the clients) and the worker waited to be killed.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     logging.basicConfig(
         level=log_level, format="%(asctime)s %(levelname)s %(processName)s %(name)s: %(message)s"
     )
@@ -136,6 +148,53 @@ def _worker(args: argparse.Namespace, ready: multiprocessing.Queue, log_level: i
         _run_loop(args, load_config(args.config), ready)
     except (SmartDeviceError, ServerError) as error:
         ready.put(str(error))
+
+
+def _bind_error(host: str, port: int, error: OSError) -> ServerError:
+    """``error`` of binding ``(host, port)``, worded as a single process's server words
+    it (asyncio's message), so that ``--workers`` does not change what the log says."""
+    if isinstance(error, socket.gaierror):
+        return ServerError(f"cannot listen on {host}: {error.strerror}")
+    reason = (error.strerror or str(error)).lower()
+    return ServerError(
+        f"cannot listen on {host}: error while attempting to bind on address "
+        f"{(host, port)!r}: {reason}"
+    )
+
+
+def _reserve_port(host: str, port: int) -> socket.socket:
+    """The robot port of ``--workers``, held until the workers listen on it: a socket
+    bound with SO_REUSEPORT (never listening, so it takes no clients; port 0 picks one
+    free port for all workers). ServerError if the address is in use, as a single
+    process's bind would say, even if its listeners share it with SO_REUSEPORT.
+    """
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:
+        # SO_REUSEPORT alone would join another daemon's workers on this port without a
+        # word, and the kernel would then split the robots between two daemons. So the
+        # address is first bound as a single process binds it (asyncio: SO_REUSEADDR, so
+        # an earlier run's connections in TIME_WAIT do not count; IPv6 only on an IPv6
+        # address), which fails if anyone listens there. It must be closed before the
+        # probe binds: the probe and the workers could not share the port with it.
+        with socket.socket(family) as check:
+            check.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if family == socket.AF_INET6:
+                check.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            check.bind((host, port))
+            port = check.getsockname()[1]  # port 0: the free port found, for the probe
+        # From here the probe holds the port: the probe has no SO_REUSEADDR, so another
+        # daemon's check fails on it too. Only a second daemon checking in the
+        # microseconds between the two binds could still get in.
+        probe = socket.socket(family)
+    except OSError as error:
+        raise _bind_error(host, port, error) from None
+    try:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        probe.bind((host, port))
+    except OSError as error:
+        probe.close()
+        raise _bind_error(host, port, error) from None
+    return probe
 
 
 def _run_workers(args: argparse.Namespace, config: CellConfig) -> int:
@@ -149,10 +208,7 @@ def _run_workers(args: argparse.Namespace, config: CellConfig) -> int:
         return 2
     host = args.host if args.host is not None else config.network.host
     port = args.port if args.port is not None else config.network.port
-    # Pick the port once for all workers; the probe never listens, so it takes no clients.
-    probe = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
-    probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-    probe.bind((host, port))
+    probe = _reserve_port(host, port)
     args.port = probe.getsockname()[1]
     context = multiprocessing.get_context("spawn")
     ready = context.Queue()
@@ -213,9 +269,6 @@ def hold_cpu_wakeup_latency(
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``smartdevice serve``."""
-    if args.workers < 1:
-        print("smartdevice serve: --workers must be at least 1", file=sys.stderr)
-        return 2
     latency = None
     try:
         # Held by this process for the whole service, workers included: the limit is
