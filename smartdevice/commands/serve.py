@@ -25,7 +25,7 @@ import signal
 import socket
 import sys
 
-from smartdevice.commands import integer_in, port_number
+from smartdevice.commands import integer_in, number_in, port_number
 from smartdevice.config import CellConfig, load_config
 from smartdevice.cpulatency import CPU_LATENCY_DEVICE, CpuLatencyError, CpuLatencyRequest
 from smartdevice.device import Device
@@ -59,7 +59,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     parser.add_argument(
         "--record-max-mb",
-        type=_megabytes,
+        type=number_in(0.001, 1e6, unit="MB"),
         metavar="MB",
         help="start a new recording file (the full one renamed) at this size [MB]",
     )
@@ -74,16 +74,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 logger = logging.getLogger(__name__)
-
-
-def _megabytes(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of megabytes") from None
-    if not 0.001 <= value <= 1e6:
-        raise argparse.ArgumentTypeError(f"{text} MB is outside [0.001, 1e6]")
-    return value
 
 
 #: Longest wait for the worker processes to listen [s]: each imports and builds its core.
