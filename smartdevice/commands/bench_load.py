@@ -74,7 +74,10 @@ MAX_CONTROLLERS = 1024 - 4
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register ``bench load`` on the bench subparsers."""
     parser = subparsers.add_parser(
-        "load", help="N simulated controllers against one daemon", description=__doc__
+        "load",
+        help="N simulated controllers against one daemon",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,  # the paragraphs as written
     )
     parser.add_argument(
         "--controllers",
