@@ -89,8 +89,9 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(delay)
 
 
-#: Ticks of the machine probe's paced run (at most; fewer with fewer ``--paced-cycles``).
-PROBE_TICKS = 200
+#: Ticks of the machine probe's paced run (at most; fewer with fewer ``--paced-cycles``):
+#: enough for a p99 of its own (15 s at 33 Hz).
+PROBE_TICKS = 500
 
 
 def machine_probe() -> Callable[[], int]:
@@ -233,6 +234,7 @@ def _run(args: argparse.Namespace) -> int:
         "paced_over_back_to_back": round(paced_p50 / p50, 2) if paced else None,
         "probe_p50_us": probe_p50,
         "probe_paced_p50_us": probe_paced_p50,
+        "probe_paced_p99_us": round(_percentiles(probe_paced)[1], 1) if probe_paced else 0.0,
         "probe_paced_over_back_to_back": round(probe_paced_p50 / probe_p50, 2)
         if probe_paced
         else None,

@@ -194,6 +194,7 @@ def test_bench_cycle_prints_one_json_object_and_progress_on_stderr():
     # The ratios are of the medians printed beside them.
     assert data["paced_over_back_to_back"] == round(data["paced_p50_us"] / data["p50_us"], 2)
     assert 0 < data["probe_p50_us"] and 0 < data["probe_paced_p50_us"]
+    assert data["probe_paced_p50_us"] <= data["probe_paced_p99_us"]
     assert data["probe_paced_over_back_to_back"] == round(
         data["probe_paced_p50_us"] / data["probe_p50_us"], 2
     )
