@@ -393,7 +393,11 @@ class Connection(asyncio.Protocol):
         # The deadline only moves later as messages arrive: re-arm instead of timing out.
         session.handle_timeout(self.loop.time())
         if session.state is State.CLOSED:
-            self._answer(self.loop.time())  # drains the closed session; nothing to send
+            self._answer(self.loop.time())  # drains the closed session
+            if session.dialect is Dialect.BINARY and session.close_status is not None:
+                # A Python peer learns why (a robot's script has stopped reading by now).
+                timeout = RemoteProtocolError(session.close_status, session.close_reason)
+                self._write(session.error_reply(timeout))
             self._close()
         else:
             self._arm_deadline()

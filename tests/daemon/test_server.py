@@ -370,6 +370,19 @@ def test_a_slow_sender_times_out_and_never_delays_the_others(core):
     asyncio.run(scenario())
 
 
+def test_a_silent_binary_peer_is_told_why_it_is_closed(core):
+    async def scenario():
+        async with running(make_config(network={"idle_timeout": 0.2}), core) as server:
+            peer = await BinaryPeer.connect(server.port)
+            last = await peer.receive()  # nothing sent: the idle timeout closes it
+            assert isinstance(last, ErrorMessage) and last.status == Status.IDLE_TIMEOUT
+            assert "no message within 0.2 s" in last.reason
+            assert isinstance(await peer.receive(), ConnectionClosed)
+            await peer.close()
+
+    asyncio.run(scenario())
+
+
 def test_more_connections_than_allowed_are_refused_cleanly(core):
     config = make_config(network={"max_clients": 2})
 
