@@ -192,6 +192,25 @@ class Device:
                 {"kind": "error", "at": now, "peer": peer, "status": int(status), "reason": reason}
             )
 
+    def record_session(
+        self, peer: str, now: float, event: str, port: str, status: Status | None, reason: str
+    ) -> None:
+        """Note a connection ``event`` ("open", "refused" for want of room, or "closed")
+        on the ``port`` ("robot" or "sensor") in the recording: when a robot's link
+        dropped, and why."""
+        if self.recorder is not None:
+            self.recorder.write(
+                {
+                    "kind": "session",
+                    "at": now,
+                    "peer": peer,
+                    "event": event,
+                    "port": port,
+                    "status": None if status is None else int(status),
+                    "reason": reason,
+                }
+            )
+
     def close(self) -> None:
         """Flush and close the recording."""
         if self.recorder is not None:

@@ -9,7 +9,9 @@ A recording is a sequence of msgpack maps, each with a ``kind``:
 - ``cycle``: ``at``, ``peer``, ``request`` (binary-dialect map), ``sensor_status`` (int),
   ``frame`` (the skeleton frame the cycle used, or None), ``reply`` (map, diagnostics
   left out);
-- ``error``: ``at``, ``peer``, ``status``, ``reason``: a message the device refused.
+- ``error``: ``at``, ``peer``, ``status``, ``reason``: a message the device refused;
+- ``session``: ``at``, ``peer``, ``event`` ("open", "refused", "closed"), ``port``
+  ("robot", "sensor"), ``status`` (int or None), ``reason``: a connection's life.
 
 ``replay`` recomputes every ``cycle`` from its request and frame with a fresh core and
 compares the replies; the flight recorder's answer to "why did the robot stop".
@@ -235,6 +237,7 @@ class ReplayReport:
     cycles: int = 0
     skeletons: int = 0
     errors: int = 0
+    sessions: int = 0  # connections opened or refused
     differences: int = 0
     details: list[str] = field(default_factory=list)
 
@@ -244,6 +247,7 @@ class ReplayReport:
             "cycles": self.cycles,
             "skeletons": self.skeletons,
             "errors": self.errors,
+            "sessions": self.sessions,
             "differences": self.differences,
             "details": self.details,
         }

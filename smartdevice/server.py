@@ -141,10 +141,11 @@ class Connection(asyncio.Protocol):
         self.peer = _peer_name(address)
         server = self.server
         host = address[0] if isinstance(address, tuple) else ""
+        now = self.loop.time()
         if server.closing or not server.allowed(host, self.port_kind):
             why = "closing" if server.closing else f"not in the {self.port_kind} port's allowlist"
             logger.warning("%s: refused (%s)", self.peer, why)
-            transport.abort()
+            transport.abort()  # not recorded: anyone could grow the recording at any rate
             return
         network = server.config.network
         limit = network.max_clients if self.port_kind == "robot" else MAX_SENSOR_CLIENTS
@@ -155,7 +156,7 @@ class Connection(asyncio.Protocol):
         if self.refusing and server.refusals >= MAX_PENDING_REFUSALS:
             logger.warning("%s: refused (too many clients, no room to say so)", self.peer)
             transport.abort()
-            return
+            return  # a flood: not one record per connection
         self.session = Session(
             Side.DEVICE,
             now=self.loop.time(),
@@ -165,11 +166,14 @@ class Connection(asyncio.Protocol):
         server.connections.add(self)
         if self.refusing:
             server.refusals += 1
-            logger.warning(
-                "%s: refused (max %d clients on the %s port)", self.peer, limit, self.port_kind
+            why = f"max {limit} clients on the {self.port_kind} port"
+            logger.warning("%s: refused (%s)", self.peer, why)
+            server.device.record_session(
+                self.peer, now, "refused", self.port_kind, Status.TOO_MANY_CLIENTS, why
             )
         else:
             logger.info("%s: connected on the %s port", self.peer, self.port_kind)
+            server.device.record_session(self.peer, now, "open", self.port_kind, None, "")
         self._arm_deadline()
 
     # ----------------------------------------------------------------- input
@@ -449,6 +453,10 @@ class Connection(asyncio.Protocol):
                 reason = session.close_reason if session is not None else ""
                 text = f"{name}: {reason}" if reason else name
             logger.info("%s: closed (%s)", self.peer, text)
+            if not self.refusing:
+                self.server.device.record_session(
+                    self.peer, self.loop.time(), "closed", self.port_kind, status, text
+                )
         if not self.closed.done():
             self.closed.set_result(None)
 

@@ -73,6 +73,8 @@ def replay(path: str, config_path: str | None = None) -> ReplayReport:
             report.skeletons += 1
         elif kind == "error":
             report.errors += 1
+        elif kind == "session":
+            report.sessions += record.get("event") in ("open", "refused")
         elif kind == "cycle":
             report.cycles += 1
             request, frame, status, recorded = parse_cycle(record, index)
@@ -101,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(
             f"{args.file}: {report.cycles} cycles, {report.skeletons} skeleton frames, "
-            f"{report.errors} refused messages; {report.differences} differences"
+            f"{report.errors} refused messages, {report.sessions} connections; "
+            f"{report.differences} differences"
         )
         for line in report.details:
             print(f"  {line}")

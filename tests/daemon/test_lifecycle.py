@@ -89,6 +89,12 @@ def test_record_then_replay_reports_no_difference(core, tmp_path):
     report = replay(str(record))
     assert (report.cycles, report.skeletons, report.errors) == (10, 3, 1)
     assert report.differences == 0, report.details
+    # The robot's and the camera's connections, each opened and closed, with the port.
+    sessions = [r for r in read_records(record) if r["kind"] == "session"]
+    assert [(r["event"], r["port"]) for r in sessions] == [
+        ("open", "robot"), ("open", "sensor"), ("closed", "robot"), ("closed", "sensor"),
+    ]  # fmt: skip
+    assert report.sessions == 2 and "OK: the peer closed" in sessions[2]["reason"]
     assert main(["replay", str(record)]) == 0
 
     # A recording whose reply differs from what the core computes is reported.
