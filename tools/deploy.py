@@ -28,6 +28,7 @@ import struct
 import sys
 from dataclasses import dataclass
 
+from tools.cli import integer_in
 from tools.urclients import (
     DASHBOARD_PORT,
     SECONDARY_PORT,
@@ -251,25 +252,15 @@ _OFFSET_PORTS = (DASHBOARD_PORT, PRIMARY_PORT, SECONDARY_PORT)
 MAX_PORT = 65535
 
 
-def _integer(text: str, low: int, high: int, wanted: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer ({wanted})") from None
-    if not low <= value <= high:
-        raise argparse.ArgumentTypeError(f"{value} is out of range ({wanted})")
-    return value
-
-
 def _port(text: str) -> int:
     """A port to connect to: 1-65535 (0 is not a port a controller listens on)."""
-    return _integer(text, 1, MAX_PORT, f"1-{MAX_PORT}")
+    return integer_in(text, 1, MAX_PORT, f"1-{MAX_PORT}")
 
 
 def _port_offset(text: str) -> int:
     """``--port-offset N``: an integer that keeps every port it moves in 1-65535."""
     low, high = 1 - min(_OFFSET_PORTS), MAX_PORT - max(_OFFSET_PORTS)
-    return _integer(text, low, high, f"{low} to {high}: every UR port stays in 1-{MAX_PORT}")
+    return integer_in(text, low, high, f"{low} to {high}: every UR port stays in 1-{MAX_PORT}")
 
 
 def build_parser() -> argparse.ArgumentParser:

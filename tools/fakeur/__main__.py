@@ -38,6 +38,7 @@ import logging
 import sys
 from collections.abc import Callable
 
+from tools.cli import integer_in
 from tools.fakeur.arm import Arm, ArmError
 from tools.fakeur.errors import ScriptRuntimeError
 from tools.fakeur.interpreter import ALLOWED_STEPS, STEP_CB3, Interpreter, Popup
@@ -217,13 +218,7 @@ def _port_offset(text: str) -> int:
 
     low = 1 - min(BASE_PORTS.values())  # port 0 would mean "any free port"
     wanted = f"{low} to {MAX_PORT_OFFSET}: every UR port stays in 1-65535"
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer ({wanted})") from None
-    if not low <= value <= MAX_PORT_OFFSET:
-        raise argparse.ArgumentTypeError(f"{value} is out of range ({wanted})")
-    return value
+    return integer_in(text, low, MAX_PORT_OFFSET, wanted)
 
 
 async def _serve(args: argparse.Namespace) -> int:
