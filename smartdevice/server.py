@@ -1,9 +1,10 @@
 """The asyncio server: a thin adapter between sockets, ``protocol.Session`` and ``Device``.
 
 One ``Connection`` (an ``asyncio.Protocol``) per socket. Bytes arrive in
-``data_received``, go into the connection's session, and every event is answered at
-once (a robot request is computed inline: the robot drives the cycle); the answer is
-written before the callback returns. Callbacks instead of stream tasks: no task
+``data_received``, go into the connection's session, and each event is answered at
+once (a robot request is computed inline: the robot drives the cycle; a burst, a few
+per turn of the loop); the answer is written before the callback returns. Callbacks
+instead of stream tasks: no task
 wake-up, read future or timeout object per message, which is a tenth of a cycle.
 
 Nothing a peer sends can block another session: a burst of messages is answered
