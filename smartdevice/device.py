@@ -26,19 +26,24 @@ from smartdevice.sensors import LiveSensor, SensorSample, make_sensor
 logger = logging.getLogger(__name__)
 
 
+#: Peers whose ongoing rejection is remembered (to say it once) [-].
+MAX_REMEMBERED_REJECTIONS = 64
+
+
 def compute_reply(
     core: AvoidanceCore,
     request: Request,
     sample: SensorSample,
     diagnostics: bool,
     peer: str = "replay",
+    on_rejected: Callable[[InputError], None] | None = None,
 ) -> tuple[Reply, CycleResult | None]:
     """The reply to ``request`` given the sensor ``sample``; pure (no I/O, no clock).
 
     A sample that is not OK gives the safe reply with the sample's status; a core that
-    rejects the input gives INPUT_REJECTED; dodge waypoints only if the request's flags
-    allow them. ``diagnostics``: compute ``result.diagnostics()`` into the reply.
-    ``peer`` names the sender in the log.
+    rejects the input gives INPUT_REJECTED (and ``on_rejected(error)``, if given); dodge
+    waypoints only if the request's flags allow them. ``diagnostics``: compute
+    ``result.diagnostics()`` into the reply. ``peer`` names the sender in the log.
     """
     if sample.status is not Status.OK:
         return Reply.safe(request.seq, sample.status), None
@@ -46,7 +51,8 @@ def compute_reply(
     try:
         result = core.cycle(request.q, request.x_trg, request.speed, request.accel, humans)
     except InputError as error:
-        logger.warning("%s: request %d rejected by the core: %s", peer, request.seq, error)
+        if on_rejected is not None:
+            on_rejected(error)
         return Reply.safe(request.seq, Status.INPUT_REJECTED), None
     waypoints = result.waypoints if request.flags & Flags.DODGE_ENABLED else ()
     try:
@@ -97,6 +103,9 @@ class Device:
         self.cycles = 0
         self.prewarms = 0
         self.last_cycle_at = -math.inf  # device clock of the last answered request [s]
+        #: The field of each peer's last rejected request, while its requests keep being
+        #: rejected (cleared by an accepted one).
+        self._last_rejection: dict[str, str] = {}
 
     def cycle(self, request: Request, peer: str, now: float) -> Reply:
         """Answer one robot request received at ``now`` [s, device clock]."""
@@ -104,12 +113,21 @@ class Device:
         sample = self.sensor.sample(request.t, now)
         want = request.diagnostics or bool(self.monitors)
         try:
-            reply, _ = compute_reply(self.core, request, sample, want, peer)
+            reply, _ = compute_reply(
+                self.core,
+                request,
+                sample,
+                want,
+                peer,
+                lambda error: self._log_rejection(peer, request.seq, error),
+            )
         except Exception:
             # Last line of defence: no input may crash the daemon; the robot gets delta 0.
             logger.exception("%s: request %d failed", peer, request.seq)
             reply = Reply.safe(request.seq, Status.INTERNAL_ERROR)
         self.cycles += 1
+        if self._last_rejection and reply.status is not Status.INPUT_REJECTED:
+            self._last_rejection.pop(peer, None)
         frame = sample.frame
         if self.recorder is not None:
             self.recorder.write(
@@ -135,6 +153,19 @@ class Device:
         if not request.diagnostics and reply.diagnostics is not None:
             reply = dataclasses.replace(reply, diagnostics=None)
         return reply
+
+    def _log_rejection(self, peer: str, seq: int, error: InputError) -> None:
+        # Once per peer and field in a row: a robot stuck on a bad value would otherwise
+        # log every cycle (33 a second); the reply's status says it each time anyway.
+        if self._last_rejection.get(peer) == error.field:
+            logger.debug("%s: request %d rejected by the core: %s", peer, seq, error)
+            return
+        if len(self._last_rejection) >= MAX_REMEMBERED_REJECTIONS:
+            self._last_rejection.clear()  # peers gone meanwhile: bounded, at worst said again
+        self._last_rejection[peer] = error.field
+        logger.warning(
+            "%s: request %d rejected by the core: %s (said once while it lasts)", peer, seq, error
+        )
 
     def prewarm(self, request: Request, now: float) -> bool:
         """A throwaway cycle on ``request`` (a session's last) at ``now`` [s, device

@@ -220,17 +220,25 @@ def test_a_request_at_the_wire_limits_is_computed_and_a_core_refusal_names_the_p
                 f" {limits.MAX_TCP_SPEED:g} {limits.MAX_TCP_ACCELERATION:g} ".encode(),
             )
             assert reply_of(await robot.exchange(fastest)).status == Status.OK
-            bent = request_line(2).replace(b"[0, -1.5708, 1.5708,", b"[0, -1.5708, 2.5,")
-            refused = reply_of(await robot.exchange(bent))
-            assert (refused.seq, refused.status, refused.delta) == (2, Status.INPUT_REJECTED, 0.0)
+            # Stuck on the bad value for three cycles, then well again, then bad again.
+            for seq in (2, 3, 4, 5, 6):
+                line = request_line(seq)
+                if seq != 5:
+                    line = line.replace(b"[0, -1.5708, 1.5708,", b"[0, -1.5708, 2.5,")
+                answer = reply_of(await robot.exchange(line))
+                status = Status.OK if seq == 5 else Status.INPUT_REJECTED
+                assert (answer.seq, answer.status) == (seq, status)
+                assert answer.delta == 0.0 or seq == 5
             peer = robot.name
             await robot.close()
             return peer
 
     with caplog.at_level("WARNING", logger="smartdevice.device"):
         peer = asyncio.run(scenario())
-    [message] = [r.getMessage() for r in caplog.records if "rejected" in r.getMessage()]
-    assert message.startswith(f"{peer}: request 2 rejected by the core: q[2]")
+    said = [r.getMessage() for r in caplog.records if "rejected" in r.getMessage()]
+    # Once while it lasts (not 33 times a second), again after an accepted request.
+    assert [m.split(" rejected")[0] for m in said] == [f"{peer}: request 2", f"{peer}: request 6"]
+    assert said[0].startswith(f"{peer}: request 2 rejected by the core: q[2]")
 
 
 def test_a_stale_sensor_forces_delta_zero_and_the_log_says_so_once(core, caplog):
