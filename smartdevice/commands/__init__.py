@@ -50,7 +50,7 @@ def number_in(
     nan and infinities are refused: no option here means anything with them.
     """
     if high is not None:
-        wanted = f"[{low:g}, {high:g}]"
+        wanted = f"{'(' if above else '['}{low:g}, {high:g}]"
     else:
         wanted = f"> {low:g}" if above else f">= {low:g}"
     wanted += f" {unit}" if unit else ""

@@ -69,6 +69,9 @@ FLAGS = int(Flags.SCALING_ENABLED | Flags.DODGE_ENABLED | Flags.MOVING)
 #: Most controllers: the daemon's ``network.max_clients`` is at most 1024, and the bench
 #: gives it 4 more than the controllers (``write_scenario``).
 MAX_CONTROLLERS = 1024 - 4
+#: Longest run [s]: the human's playback is written out for the whole run (an hour is
+#: ~100 000 frames).
+MAX_SECONDS = 3600.0
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -93,9 +96,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     parser.add_argument(
         "--seconds",
-        type=number_in(0.0, above=True, unit="s"),
+        type=number_in(0.0, MAX_SECONDS, above=True, unit="s"),
         default=10.0,
-        help="measured duration [s]",
+        help=f"measured duration [s] (at most {MAX_SECONDS:g}: the scenario file covers it)",
     )
     parser.add_argument(
         "--humans",
