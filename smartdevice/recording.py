@@ -86,6 +86,7 @@ class Recorder:
         self.path = Path(path)
         self.max_bytes = max_bytes  # [bytes] per file, None = one file
         self.records = 0
+        self._size = 0  # [bytes] written to the current file after its header
         #: Earlier recordings renamed out of the way, oldest first.
         self.kept: list[Path] = []
         #: Why the recording stopped (a write error), or None while it runs.
@@ -109,7 +110,6 @@ class Recorder:
         except OSError as error:
             raise RecordingError(f"{self.path}: cannot write: {error.strerror}") from None
         self._unflushed = 0
-        self._size = 0
         self._append(self._header)
         self._size = 0  # the cap counts what follows the header (which may be larger)
 
