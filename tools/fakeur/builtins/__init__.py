@@ -1,7 +1,8 @@
 """The built-ins' implementations, one module per module of the e-Series Script Manual.
 
 - ``motion``: moves, servo and speed control, stops, force/freedrive/teach modes,
-  path offsets, conveyor tracking and encoders, optimove, direct torque, Remote TCP;
+  path offsets, optimove, direct torque, Remote TCP; ``conveyor``: its conveyor
+  tracking and encoders;
 - ``internals``: strings, robot state, kinematics and dynamics, time, messages,
   payload and sensors;
 - ``urmath``: maths, lists, pose maths, matrices, ``wrench_trans``;
@@ -18,7 +19,7 @@ holds the helpers more than one module uses.
 
 from __future__ import annotations
 
-from tools.fakeur.builtins import interfaces, internals, io, motion, urmath  # noqa: F401
+from tools.fakeur.builtins import conveyor, interfaces, internals, io, motion, urmath  # noqa: F401
 from tools.fakeur.builtins.registry import IMPLEMENTATIONS, STATE_FACTORIES
 from tools.fakeur.errors import FakeURError
 from urscript.signatures import BUILTINS
