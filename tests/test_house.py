@@ -52,6 +52,21 @@ def test_device_packages_never_import_tools():
             assert not pattern.search(path.read_text(encoding="utf-8")), path
 
 
+def test_the_robot_side_imports_nothing_of_the_device():
+    # The fake controller is a robot: it has a socket, not the device's code. The cell
+    # and the benchmarks, which run the device beside it, may import both.
+    pattern = re.compile(r"^\s*(from|import)\s+smartdevice(\.|\s|$)", re.MULTILINE)
+    robot_side = [
+        *(ROOT / "tools" / "fakeur").rglob("*.py"),
+        *(ROOT / "tools" / "sim").rglob("*.py"),
+        ROOT / "tools" / "deploy.py",
+        ROOT / "tools" / "cli.py",
+    ]
+    assert len(robot_side) > 20
+    for path in robot_side:
+        assert not pattern.search(path.read_text(encoding="utf-8")), path
+
+
 def test_protocol_stays_sans_io():
     pattern = re.compile(r"^\s*(from|import)\s+(asyncio|socket|time|selectors)\b", re.MULTILINE)
     for path in (ROOT / "protocol").rglob("*.py"):

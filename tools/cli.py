@@ -1,12 +1,16 @@
-"""Shared command-line helpers of the robot-side tools (the device has its own in
-``smartdevice.commands``: it never imports ``tools``)."""
+"""Shared command-line helpers of the robot-side tools.
+
+The device's commands have their own (``smartdevice.commands.integer_in``, an argparse
+type factory): the device never imports ``tools``, and the fake controller, a robot,
+imports nothing of the device.
+"""
 
 from __future__ import annotations
 
 import argparse
 
 
-def integer_in(text: str, low: int, high: int, wanted: str) -> int:
+def ranged_integer(text: str, low: int, high: int, wanted: str) -> int:
     """``text`` as an integer in ``[low, high]``, for an argparse ``type``.
 
     Anything else raises ``argparse.ArgumentTypeError`` (a usage error naming the

@@ -28,7 +28,7 @@ import struct
 import sys
 from dataclasses import dataclass
 
-from tools.cli import integer_in
+from tools.cli import ranged_integer
 from tools.urclients import (
     DASHBOARD_PORT,
     SECONDARY_PORT,
@@ -249,13 +249,13 @@ MAX_PORT = 65535
 
 def _port(text: str) -> int:
     """A port to connect to: 1-65535 (0 is not a port a controller listens on)."""
-    return integer_in(text, 1, MAX_PORT, f"1-{MAX_PORT}")
+    return ranged_integer(text, 1, MAX_PORT, f"1-{MAX_PORT}")
 
 
 def _port_offset(text: str) -> int:
     """``--port-offset N``: an integer that keeps every port it moves in 1-65535."""
     low, high = 1 - min(_OFFSET_PORTS), MAX_PORT - max(_OFFSET_PORTS)
-    return integer_in(text, low, high, f"{low} to {high}: every UR port stays in 1-{MAX_PORT}")
+    return ranged_integer(text, low, high, f"{low} to {high}: every UR port stays in 1-{MAX_PORT}")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -39,7 +39,7 @@ import logging
 import sys
 from collections.abc import Callable
 
-from tools.cli import integer_in
+from tools.cli import ranged_integer
 from tools.fakeur.arm import Arm, ArmError
 from tools.fakeur.errors import ScriptRuntimeError
 from tools.fakeur.interpreter import ALLOWED_STEPS, STEP_CB3, Interpreter, Popup
@@ -232,7 +232,7 @@ def _port_offset(text: str) -> int:
 
     low = 1 - min(BASE_PORTS.values())  # port 0 would mean "any free port"
     wanted = f"{low} to {MAX_PORT_OFFSET}: every UR port stays in 1-65535"
-    return integer_in(text, low, MAX_PORT_OFFSET, wanted)
+    return ranged_integer(text, low, MAX_PORT_OFFSET, wanted)
 
 
 async def _serve(args: argparse.Namespace) -> int:
