@@ -122,14 +122,13 @@ def _encode_reply(reply: Reply) -> bytes:
 
 def encode_tuple(message: Reply | Welcome) -> bytes:
     """Device -> robot: ``(v1, ..., vn)\\n`` with fixed decimals."""
-    if type(message) is Reply:
+    if isinstance(message, Reply):
         return _encode_reply(message)
-    fields = REPLY_FIELDS if isinstance(message, Reply) else WELCOME_FIELDS
-    if not isinstance(message, Reply | Welcome):
+    if not isinstance(message, Welcome):
         raise LocalProtocolError(
             Status.UNEXPECTED_MESSAGE, f"the device sends no {type(message).__name__} in ASCII"
         )
-    text = ", ".join(_format_fixed(v, f) for v, f in _fields_values(message, fields))
+    text = ", ".join(_format_fixed(v, f) for v, f in _fields_values(message, WELCOME_FIELDS))
     return f"({text})\n".encode("ascii")
 
 

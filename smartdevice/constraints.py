@@ -38,18 +38,6 @@ DISTANCE_MARGIN = 1e-7
 #: Two end points closer than this (and with Jacobians this close) are one [m].
 SAME_POINT = 1e-9
 
-#: Dense row kinds, in the order they are stacked; human rows come first and are
-#: of kind "human".
-DENSE_KINDS: tuple[str, ...] = (
-    "joint_upper",
-    "joint_lower",
-    "speed_upper",
-    "speed_lower",
-    "wall",
-    "reach",
-)
-
-
 @dataclass(frozen=True, slots=True)
 class Rows:
     """One cycle's rows; the human block structured, the rest dense (see module doc)."""
@@ -73,7 +61,8 @@ class Rows:
     #: ``b_human`` flattened, then ``b_dense`` (P E + M,): one ratio test for all rows
     #: (``build`` makes the two views of it).
     b_stacked: np.ndarray
-    #: Kind of each dense row (one of ``DENSE_KINDS``).
+    #: Kind of each dense row, a ``solver.BindingKind`` value, stacked in the order
+    #: joint_upper, joint_lower, speed_upper, speed_lower, wall, reach.
     dense_kinds: tuple[str, ...]
     #: Words for each dense row ("joint 3 upper limit", "wall table, forearm b").
     dense_labels: tuple[str, ...]
@@ -207,7 +196,7 @@ class RowBuilder:
         b_stacked = np.empty(human_rows + self._dense_rows)
         b_human = b_stacked[0:human_rows].reshape(d_point.shape)
         np.multiply(d_point, d_point, out=b_human)
-        # Dense block, in DENSE_KINDS order.
+        # Dense block, in the order of dense_kinds.
         a_dense = self._a_dense_template.copy()
         b_dense = b_stacked[human_rows:]
         b_dense[:] = self._b_dense_template

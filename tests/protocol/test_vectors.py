@@ -9,7 +9,7 @@ import msgpack
 import pytest
 
 from protocol import ascii, binary
-from protocol.errors import RemoteProtocolError
+from protocol.errors import LocalProtocolError, RemoteProtocolError
 from protocol.messages import NEED_DATA, ConnectionClosed, Hello, Reply, Request, Welcome
 from protocol.session import Dialect, Session, Side, State
 from protocol.status import Status
@@ -189,3 +189,19 @@ def test_the_vectors_cover_what_the_issue_asks():
     assert "handshake" in names
     assert sum(not v["valid"] for v in ASCII if v["direction"] == "robot_to_device") >= 10
     assert {v["direction"] for v in BINARY} == {"robot_to_device", "device_to_robot"}
+
+
+@pytest.mark.parametrize(
+    ("encode", "message", "side"),
+    [
+        (ascii.encode_tuple, Hello(), "device"),
+        (ascii.encode_tuple, REQUEST, "device"),
+        (ascii.encode_line, Welcome(), "robot"),
+    ],
+)
+def test_an_ascii_encoder_refuses_what_its_side_never_sends(encode, message, side):
+    with pytest.raises(LocalProtocolError) as caught:
+        encode(message)
+    assert caught.value.status is Status.UNEXPECTED_MESSAGE
+    assert f"{type(message).__name__} in ASCII" in str(caught.value)
+    assert side in str(caught.value)
