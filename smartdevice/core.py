@@ -28,7 +28,8 @@ import pinocchio as pin
 
 from protocol import limits
 from protocol.fields import REQUEST_FIELD, Field
-from protocol.skeleton import MAX_HUMANS, Human
+from protocol.messages import Request
+from protocol.skeleton import MAX_HUMANS, Human, SkeletonFrame
 from smartdevice.arm import ArmModel, Kinematics, pose_to_se3
 from smartdevice.config import GUARANTEES, CellConfig, WallSpec
 from smartdevice.constraints import RowBuilder, Rows
@@ -177,13 +178,14 @@ class AvoidanceCore:
         stamps; None: the ISO speeds).
 
         ``accel`` is validated and reported; the maths of ``docs/method.md`` does not use
-        it.
+        it. Every input is checked against the wire's table (``protocol.fields``), the
+        joints also against the arm's range; ``cycle_for`` takes a ``Request``, which
+        the table has checked already.
         """
         q_arr = self._joints(q)
         target = np.array(self._values(x_trg, _X_TRG))
         speed = self._scalar(speed, "speed", _SPEED.low, _SPEED.high)
         self._scalar(accel, "accel", _ACCEL.low, _ACCEL.high)
-        frame_age = self._scalar(frame_age, "frame_age", 0.0, MAX_FRAME_AGE)
         if type(humans) is not tuple and (
             isinstance(humans, Human) or not isinstance(humans, Sequence)
         ):
@@ -191,6 +193,41 @@ class AvoidanceCore:
         if len(humans) > MAX_HUMANS:
             # Rows grow with every human: the cycle's time is bounded by this.
             raise InputError("humans", f"{len(humans)} humans, at most {MAX_HUMANS}")
+        return self._cycle(q_arr, target, speed, humans, frame_age, frame_t)
+
+    def cycle_for(
+        self,
+        request: Request,
+        frame: SkeletonFrame | None,
+        *,
+        frame_age: float = 0.0,
+    ) -> CycleResult:
+        """``cycle`` for a robot's ``request`` and the camera ``frame`` it is answered
+        with (None: nobody in view), seen ``frame_age`` [s] old when the reply is used.
+
+        Both were validated against the protocol's tables when they were made (a
+        ``Request`` and a ``SkeletonFrame`` check themselves), so only what the wire
+        cannot know is checked here: the joints against this arm's range.
+        """
+        q_arr = self._joints(request.q)
+        humans = frame.humans if frame is not None else ()
+        frame_t = frame.t if frame is not None else None
+        return self._cycle(
+            q_arr, np.array(request.x_trg), request.speed, humans, frame_age, frame_t
+        )
+
+    def _cycle(
+        self,
+        q_arr: np.ndarray,
+        target: np.ndarray,
+        speed: float,
+        humans: Sequence[Human],
+        frame_age: float,
+        frame_t: float | None,
+    ) -> CycleResult:
+        """The cycle on checked inputs (``q_arr`` [rad], ``target`` [m, rad], ``speed``
+        [m/s]); ``frame_age`` [s] is the device's own and checked here."""
+        frame_age = self._scalar(frame_age, "frame_age", 0.0, MAX_FRAME_AGE)
         kin = self.arm.kinematics(q_arr)
         horizon = self.humans.horizon_for(frame_age)
         occupancy = self.humans.occupancy(humans, horizon, frame_t)

@@ -136,18 +136,8 @@ def compute_reply(
     """
     if sample.status is not Status.OK:
         return Reply.safe(request.seq, sample.status), None
-    frame = sample.frame
-    humans = frame.humans if frame is not None else ()
     try:
-        result = core.cycle(
-            request.q,
-            request.x_trg,
-            request.speed,
-            request.accel,
-            humans,
-            frame_age=sample.age,
-            frame_t=frame.t if frame is not None else None,
-        )
+        result = core.cycle_for(request, sample.frame, frame_age=sample.age)
     except InputError as error:
         if on_rejected is not None:
             on_rejected(error)

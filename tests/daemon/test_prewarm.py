@@ -97,10 +97,10 @@ def test_prewarm_grows_the_humans_for_the_same_frame_age_as_the_cycle(core):
     stamps: list[float | None] = []
 
     class Spy:
-        def cycle(self, *args, frame_age: float = 0.0, frame_t: float | None = None):
+        def cycle_for(self, request, frame, *, frame_age: float = 0.0):
             seen.append(frame_age)
-            stamps.append(frame_t)
-            return core.cycle(*args, frame_age=frame_age, frame_t=frame_t)
+            stamps.append(None if frame is None else frame.t)
+            return core.cycle_for(request, frame, frame_age=frame_age)
 
     config = make_config(
         sensor={"source": "stream", "stream_clock": "controller"},
