@@ -14,7 +14,7 @@ import pytest
 
 from tests.urscript.test_script_sockets import _exchange
 from tools.fakeur.builtins import IMPLEMENTATIONS
-from tools.fakeur.builtins.interfaces import XmlRpcProxy
+from tools.fakeur.builtins.sockets import XmlRpcProxy
 from tools.fakeur.errors import ScriptRuntimeError, ValueProblem
 from tools.fakeur.interpreter import Interpreter
 from tools.fakeur.still_arm import StillArm

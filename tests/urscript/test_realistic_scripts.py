@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tools.fakeur.builtins.interfaces import SOCKET_OPEN_TIMEOUT
+from tools.fakeur.builtins.sockets import SOCKET_OPEN_TIMEOUT
 from tools.fakeur.interpreter import STEP_CB3, Interpreter
 from tools.fakeur.still_arm import HOME_Q, StillArm
 from urscript.linter import check_source

@@ -11,7 +11,7 @@ import math
 import socket
 import struct
 
-from tools.fakeur.builtins.interfaces import SOCKET_OPEN_TIMEOUT
+from tools.fakeur.builtins.sockets import SOCKET_OPEN_TIMEOUT
 from tools.fakeur.interpreter import STEP_CB3, Interpreter
 from tools.fakeur.still_arm import StillArm
 

@@ -45,7 +45,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from tools.fakeur.arm import Arm
-from tools.fakeur.builtins.interfaces import REGISTERS
+from tools.fakeur.builtins.rtde import REGISTERS
 from tools.fakeur.errors import FakeURError
 from tools.fakeur.interpreter import STEP_CB3, STEP_E_SERIES, Interpreter, Popup, RunResult
 from tools.fakeur.registers import RtdeRegisters

@@ -5,8 +5,11 @@
 - ``internals``: strings, robot state, kinematics and dynamics, time, messages,
   payload and sensors;
 - ``urmath``: maths, lists, pose maths, matrices, ``wrench_trans``;
-- ``interfaces``: digital and analog I/O, flags, Euromap 67, RTDE registers, sockets,
-  Modbus, XML-RPC;
+- the manual's interfaces module in four: ``signals`` (digital and analog I/O, flags,
+  the tool's voltage and communication, Euromap 67), ``rtde`` (RTDE registers, the
+  watchdog, ``get_rtde_value``), ``modbus`` (the Modbus server's registers and the
+  client's signals), ``sockets`` (sockets, socket variables, XML-RPC, the primary
+  client's requests);
 - ``io``: the I/O configuration (analog domains, input actions, run-state outputs).
 
 Each registers its functions with ``registry.implements``; importing this package
@@ -18,7 +21,16 @@ holds the helpers more than one module uses.
 
 from __future__ import annotations
 
-from tools.fakeur.builtins import interfaces, internals, io, motion, urmath  # noqa: F401
+from tools.fakeur.builtins import (  # noqa: F401
+    internals,
+    io,
+    modbus,
+    motion,
+    rtde,
+    signals,
+    sockets,
+    urmath,
+)
 from tools.fakeur.builtins.registry import IMPLEMENTATIONS, STATE_FACTORIES
 from tools.fakeur.errors import FakeURError
 from urscript.signatures import BUILTINS

@@ -46,7 +46,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from tools.fakeur.builtins.interfaces import DIGITAL
+from tools.fakeur.builtins.signals import DIGITAL
 from tools.fakeur.errors import FakeURError
 from tools.fakeur.ports.flow import PortProtocol, close_all
 from tools.fakeur.registers import BIT_REGISTERS, WORD_REGISTERS
