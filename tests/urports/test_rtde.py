@@ -10,11 +10,11 @@ import pytest
 
 from tests.urports.helpers import served
 from tools.fakeur.ports.rtde import (
-    OUTPUTS,
     InputOwners,
     RtdeConnection,
     pack,
 )
+from tools.fakeur.ports.rtde_variables import OUTPUTS
 from tools.fakeur.robot import FakeRobot
 from tools.sim import SimArm
 from tools.urclients import RtdeClient
