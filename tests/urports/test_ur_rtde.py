@@ -15,7 +15,7 @@ import pytest
 import rtde_receive
 
 from tests.urports.helpers import loopback_address, served
-from tools.fakeur.robot import CB3
+from tools.fakeur.controller import CB3
 from tools.sim import SimArm
 from tools.urclients import RtdeClient, send_script
 

@@ -176,7 +176,8 @@ def test_expand_prints_one_self_contained_program(tmp_path):
 
 def test_serve_and_run_share_the_rule_of_the_frame():
     """`serve` (FakeRobot) and `run` take the frame from one function of the model."""
-    from tools.fakeur.robot import FakeRobot, controller_of
+    from tools.fakeur.controller import controller_of
+    from tools.fakeur.robot import FakeRobot
     from tools.sim import SimArm
 
     assert [controller_of(m).step for m in ("UR3", "UR5", "UR10")] == [0.008] * 3

@@ -110,7 +110,7 @@ def _run_step(args: argparse.Namespace) -> float:
         return args.step
     if args.arm != "sim":
         return STEP_CB3
-    from tools.fakeur.robot import controller_of  # the model's generation, as `serve`'s
+    from tools.fakeur.controller import controller_of  # the model's generation, as `serve`'s
     from tools.sim import get_model
 
     return controller_of(get_model(args.model or "UR5").name).step

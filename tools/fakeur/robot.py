@@ -5,6 +5,7 @@ ports read and change: the robot mode (power, brakes), the safety mode, the load
 program, the running URScript interpreter, the speed slider and the RTDE input
 registers. All ports share one asyncio event loop with the interpreter; every change
 takes effect at once (the interpreter sees a stop or a pause at its next frame).
+The modes' codes and the controller generations are in ``tools.fakeur.controller``.
 
 Decisions where UR's behaviour is not documented, or differs between versions (marked
 *unverified* where no source settled it):
@@ -37,7 +38,6 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import enum
 import logging
 import os
 import time
@@ -46,8 +46,9 @@ from dataclasses import dataclass
 
 from tools.fakeur.arm import Arm
 from tools.fakeur.builtins.rtde import REGISTERS
+from tools.fakeur.controller import RobotMode, RuntimeState, SafetyMode, controller_of
 from tools.fakeur.errors import FakeURError
-from tools.fakeur.interpreter import STEP_CB3, STEP_E_SERIES, Interpreter, Popup, RunResult
+from tools.fakeur.interpreter import Interpreter, Popup, RunResult
 from tools.fakeur.registers import RtdeRegisters
 from urscript.errors import URScriptError
 from urscript.include import expand, has_includes
@@ -72,81 +73,6 @@ IDLE_TICK = 0.008
 
 class ProgramOutsideError(FakeURError):
     """``load`` was given a path that resolves outside the programs folder (names both)."""
-
-
-class RobotMode(enum.IntEnum):
-    """UR's robot modes (RTDE ``robot_mode``, dashboard ``robotmode``)."""
-
-    NO_CONTROLLER = -1
-    DISCONNECTED = 0
-    CONFIRM_SAFETY = 1
-    BOOTING = 2
-    POWER_OFF = 3
-    POWER_ON = 4
-    IDLE = 5
-    BACKDRIVE = 6
-    RUNNING = 7
-    UPDATING_FIRMWARE = 8
-
-
-class SafetyMode(enum.IntEnum):
-    """UR's safety modes (RTDE ``safety_mode``, dashboard ``safetymode``)."""
-
-    NORMAL = 1
-    REDUCED = 2
-    PROTECTIVE_STOP = 3
-    RECOVERY = 4
-    SAFEGUARD_STOP = 5
-    SYSTEM_EMERGENCY_STOP = 6
-    ROBOT_EMERGENCY_STOP = 7
-    VIOLATION = 8
-    FAULT = 9
-
-
-class RuntimeState(enum.IntEnum):
-    """UR's program runtime states (RTDE ``runtime_state``)."""
-
-    STOPPING = 0
-    STOPPED = 1
-    PLAYING = 2
-    PAUSING = 3
-    PAUSED = 4
-    RESUMING = 5
-
-
-@dataclass(frozen=True, slots=True)
-class Controller:
-    """What a controller generation reports about itself.
-
-    ``version`` is (major, minor, bugfix, build) as RTDE's ``v`` reply gives it;
-    ``polyscope`` the dashboard's ``PolyscopeVersion`` text; ``step`` the frame [s].
-    """
-
-    series: str
-    version: tuple[int, int, int, int]
-    polyscope: str
-    step: float  # [s]
-    build_date: str
-
-
-#: The two controller generations the fake impersonates (versions of released software;
-#: the build dates are illustrative, *unverified*).
-CB3 = Controller("CB3", (3, 15, 7, 106331), "URSoftware 3.15.7.106331 (Sep 16 2021)",
-                 STEP_CB3, "16-09-2021, 09:00:00")  # fmt: skip
-E_SERIES = Controller("e-Series", (5, 11, 1, 108318), "URSoftware 5.11.1.108318 (Jan 03 2022)",
-                      STEP_E_SERIES, "03-01-2022, 09:00:00")  # fmt: skip
-
-
-def controller_of(model: str) -> Controller:
-    """The controller generation of a UR model name: e-Series for UR3e..UR16e, else CB3."""
-    return E_SERIES if model.lower().endswith("e") else CB3
-
-
-#: UR's robotType codes in the primary port's configuration data, by family.
-ROBOT_TYPES = {"UR3": 3, "UR5": 5, "UR10": 7, "UR16": 8}
-
-#: The serial number the dashboard reports (a fake one, all digits as UR's are).
-SERIAL_NUMBER = "20000000001"
 
 
 class _PausableArm(Arm):

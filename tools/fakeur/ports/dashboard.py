@@ -21,8 +21,9 @@ from __future__ import annotations
 import asyncio
 import logging
 
+from tools.fakeur.controller import SERIAL_NUMBER, RuntimeState
 from tools.fakeur.ports.flow import PortProtocol, close_all
-from tools.fakeur.robot import SERIAL_NUMBER, FakeRobot, ProgramOutsideError, RuntimeState
+from tools.fakeur.robot import FakeRobot, ProgramOutsideError
 
 logger = logging.getLogger(__name__)
 

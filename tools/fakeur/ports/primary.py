@@ -31,8 +31,9 @@ import math
 import re
 import struct
 
+from tools.fakeur.controller import ROBOT_TYPES, RobotMode, RuntimeState
 from tools.fakeur.ports.flow import PortProtocol, close_all
-from tools.fakeur.robot import ROBOT_TYPES, FakeRobot, RobotEvent, RobotMode, RuntimeState
+from tools.fakeur.robot import FakeRobot, RobotEvent
 
 logger = logging.getLogger(__name__)
 

@@ -11,8 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from tools.fakeur.builtins.signals import DIGITAL
+from tools.fakeur.controller import RobotMode, RuntimeState, SafetyMode
 from tools.fakeur.registers import BIT_REGISTERS, WORD_REGISTERS
-from tools.fakeur.robot import FakeRobot, RobotMode, RuntimeState, SafetyMode
+from tools.fakeur.robot import FakeRobot
 
 #: UR's joint mode codes.
 JOINT_RUNNING, JOINT_IDLE, JOINT_POWER_OFF = 253, 255, 239
