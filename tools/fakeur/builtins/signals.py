@@ -58,13 +58,17 @@ DIGITAL = declares_state(f"{__name__}.digital", DigitalIO)
 DIGITAL_PINS = {"standard": 8, "configurable": 8, "tool": 2}
 
 
+def _numbered(value, arg: str, what: str, count: int) -> int:
+    """``value`` (the argument ``arg``) as the number of one of ``count`` ``what``s
+    (0 to ``count - 1``), else a ValueProblem naming the number and the range."""
+    number = as_int(value, arg)
+    if not 0 <= number < count:
+        raise ValueProblem(f"{what} {number} does not exist (0 to {count - 1})")
+    return number
+
+
 def _pin(connector: str, n) -> int:
-    pin = as_int(n, "n")
-    if not 0 <= pin < DIGITAL_PINS[connector]:
-        raise ValueProblem(
-            f"{connector} digital pin {pin} does not exist (0 to {DIGITAL_PINS[connector] - 1})"
-        )
-    return pin
+    return _numbered(n, "n", f"{connector} digital pin", DIGITAL_PINS[connector])
 
 
 def _setter(name: str, connector: str) -> None:
@@ -103,12 +107,7 @@ TOOL_VOLTAGES = (0, 12, 24)
 
 
 def _analog_pin(connector: str, n) -> int:
-    pin = as_int(n, "n")
-    if not 0 <= pin < ANALOG_PINS[connector]:
-        raise ValueProblem(
-            f"{connector} analog pin {pin} does not exist (0 to {ANALOG_PINS[connector] - 1})"
-        )
-    return pin
+    return _numbered(n, "n", f"{connector} analog pin", ANALOG_PINS[connector])
 
 
 def _analog_out(name: str) -> None:
@@ -170,10 +169,7 @@ def _set_tool_voltage(rt, th, voltage):
 
 
 def _flag(n) -> int:
-    flag = as_int(n, "n")
-    if not 0 <= flag < FLAGS:
-        raise ValueProblem(f"flag {flag} does not exist (0 to {FLAGS - 1})")
-    return flag
+    return _numbered(n, "n", "flag", FLAGS)
 
 
 @implements("set_flag")
@@ -192,10 +188,7 @@ EUROMAP_PORTS = 32
 
 
 def _euromap_port(value) -> int:
-    port = as_int(value, "port_number")
-    if not 0 <= port < EUROMAP_PORTS:
-        raise ValueProblem(f"Euromap 67 port {port} does not exist (0 to {EUROMAP_PORTS - 1})")
-    return port
+    return _numbered(value, "port_number", "Euromap 67 port", EUROMAP_PORTS)
 
 
 @implements("get_euromap_input")
@@ -224,9 +217,4 @@ def _set_euromap_runstate_dependent_choice(rt, th, port_number, runstate_choice)
 
 # -- the older getters ---------------------------------------------------------------
 _getter("get_digital_out", "digital_outputs", "standard")  # the older name
-
-
-@implements("get_analog_out")
-def _get_analog_out(rt, th, n):
-    """The older name of ``get_standard_analog_out`` [0..1 of the domain]."""
-    return rt.states[STATE].analog_outputs.get(("standard", _analog_pin("standard", n)), 0.0)
+implements("get_analog_out")(_get_standard_analog_out)  # the older name
