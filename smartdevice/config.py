@@ -143,6 +143,13 @@ def _choice(choices: tuple[str, ...], as_type: type | None = None) -> dict[str, 
     return {"read": "choice", "choices": choices, "as_type": as_type}
 
 
+def _vector(length: int | None, limit: float, unit: str, *, optional: bool = False):
+    """A list of ``length`` numbers (any length if None), each in ``[-limit, limit]``
+    [``unit``]; with ``optional``, None too."""
+    return {"read": "vector", "length": length, "limit": limit, "unit": unit,
+            "optional": optional}  # fmt: skip
+
+
 def _custom(reader: str) -> dict[str, Any]:
     """A field read by the ``_Reader`` method ``reader(value, key)``."""
     return {"read": reader}
@@ -181,32 +188,51 @@ class ToolCapsuleSpec:
 
 @dataclass(frozen=True, slots=True)
 class ArmConfig:
-    """The robot arm: model, offsets, link capsules and joint limit overrides."""
+    """The robot arm: model, offsets, link capsules and joint limit overrides (read in
+    this order: each field's check may need the ones before it)."""
 
-    model: str = "ur5"
+    model: str = field(default="ur5", metadata=_choice(ARM_MODELS))
     #: URDF file (absolute) when ``model == "urdf"``.
-    urdf: str | None = None
+    urdf: str | None = field(
+        default=None, metadata={**_custom("optional_path"), "check": "urdf_has_a_file"}
+    )
     #: Frame of the tool flange in the URDF (``model == "urdf"`` only).
-    flange_frame: str | None = None
+    flange_frame: str | None = field(
+        default=None, metadata={**_custom("optional_string"), "check": "urdf_has_a_flange"}
+    )
     #: Pose of the robot's base frame in the cell frame, where skeletons, walls and
     #: diagnostics live [m, rad]. Targets and waypoints stay UR poses in the robot's
     #: base frame. Identity (the default) when the camera reports in the base frame.
-    base: Pose = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    base: Pose = field(default=(0.0,) * 6, metadata=_vector(6, MAX_LENGTH, "m, rad"))
     #: Flange -> TCP offset, as UR's ``set_tcp`` [m, rad].
-    tcp: Pose = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    tcp: Pose = field(default=(0.0,) * 6, metadata=_vector(6, MAX_LENGTH, "m, rad"))
     #: Radius of the tool capsule from the flange to the TCP [m] (if the TCP is offset);
     #: only without ``tool``.
-    tool_radius: float = 0.05
+    tool_radius: float = field(default=0.05, metadata=_number(0.0, 1.0, "m"))
+    #: Per-capsule radius overrides of a built-in model [m], or None.
+    link_radii: tuple[float, ...] | None = field(
+        default=None,
+        metadata={**_vector(None, 1.0, "m", optional=True), "check": "link_radii_not_negative"},
+    )
+    #: Capsules replacing the built-in ones (required for ``urdf``), or None.
+    capsules: tuple[CapsuleSpec, ...] | None = field(
+        default=None, metadata={**_custom("capsules"), "check": "urdf_has_capsules"}
+    )
     #: The tool and its payload as capsules on the flange, replacing the flange -> TCP
     #: capsule, or None (that capsule, with ``tool_radius``).
-    tool: tuple[ToolCapsuleSpec, ...] | None = None
-    #: Per-capsule radius overrides of a built-in model [m], or None.
-    link_radii: tuple[float, ...] | None = None
-    #: Capsules replacing the built-in ones (required for ``urdf``), or None.
-    capsules: tuple[CapsuleSpec, ...] | None = None
-    q_min: tuple[float, ...] | None = None  # [rad]
-    q_max: tuple[float, ...] | None = None  # [rad]
-    qd_max: tuple[float, ...] | None = None  # [rad/s]
+    tool: tuple[ToolCapsuleSpec, ...] | None = field(
+        default=None, metadata={**_custom("tool"), "check": "tool_replaces_tool_radius"}
+    )
+    q_min: tuple[float, ...] | None = field(
+        default=None, metadata=_vector(None, 100.0, "rad", optional=True)
+    )
+    q_max: tuple[float, ...] | None = field(
+        default=None, metadata=_vector(None, 100.0, "rad", optional=True)
+    )
+    qd_max: tuple[float, ...] | None = field(
+        default=None,
+        metadata={**_vector(None, 100.0, "rad/s", optional=True), "check": "joint_speeds_positive"},
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -554,7 +580,8 @@ class _Reader:
     def section(self, cls: type, raw: Mapping[str, Any], key: str) -> Any:
         """``cls`` from the mapping ``raw`` at ``key``, each field read as its metadata
         says; a key left out takes the field's default (valid by construction). A field's
-        ``check`` (a method's name) runs right after it, given the values so far."""
+        ``check`` (a method's name) runs right after it, given the values so far and
+        ``raw``."""
         self.no_unknown(raw, key, self._fields(cls))
         values: dict[str, Any] = {}
         for f in fields(cls):
@@ -564,7 +591,7 @@ class _Reader:
             else:
                 values[f.name] = f.default_factory() if f.default is MISSING else f.default
             if "check" in f.metadata:
-                getattr(self, f.metadata["check"])(values, where)
+                getattr(self, f.metadata["check"])(values, raw, where)
         return cls(**values)
 
     def read_field(self, f: Field, value: Any, key: str) -> Any:
@@ -577,6 +604,10 @@ class _Reader:
             return self.number(value, key, spec["low"], spec["high"], low_open=spec["low_open"])
         if read == "integer":
             return self.integer(value, key, spec["low"], spec["high"])
+        if read == "vector":
+            if value is None and spec["optional"]:
+                return None
+            return self.vector(value, key, spec["length"], spec["limit"])
         if read == "boolean":
             return self.boolean(value, key)
         if read == "choice":
@@ -585,68 +616,60 @@ class _Reader:
         return getattr(self, read)(value, key)
 
     def arm(self, raw: Mapping[str, Any]) -> ArmConfig:
-        self.no_unknown(raw, "arm", self._fields(ArmConfig))
-        d = ArmConfig()
-        model = self.string(raw.get("model", d.model), "arm.model", ARM_MODELS)
-        urdf = self.path(raw["urdf"], "arm.urdf") if raw.get("urdf") is not None else None
-        if model == "urdf" and urdf is None:
-            raise self.fail("arm.urdf", "model 'urdf' needs the URDF file's path")
-        flange = raw.get("flange_frame")
-        flange = self.string(flange, "arm.flange_frame") if flange is not None else None
-        if model == "urdf" and flange is None:
-            raise self.fail("arm.flange_frame", "model 'urdf' needs the flange frame's name")
-        base = self.vector(raw.get("base", d.base), "arm.base", 6)
-        tcp = self.vector(raw.get("tcp", d.tcp), "arm.tcp", 6)
-        tool_radius = self.number(
-            raw.get("tool_radius", d.tool_radius), "arm.tool_radius", 0.0, 1.0
-        )
-        link_radii = None
-        if raw.get("link_radii") is not None:
-            link_radii = self.vector(raw["link_radii"], "arm.link_radii", None, 1.0)
-            for i, r in enumerate(link_radii):
-                if r < 0:
-                    raise self.fail(f"arm.link_radii[{i}]", f"{r} m is negative")
-        capsules = None
-        if raw.get("capsules") is not None:
-            items = raw["capsules"]
-            if not isinstance(items, list) or not items:
-                raise self.fail("arm.capsules", "expected a non-empty list of capsules")
-            capsules = tuple(self._capsule(c, f"arm.capsules[{i}]") for i, c in enumerate(items))
-        if model == "urdf" and capsules is None:
-            raise self.fail("arm.capsules", "model 'urdf' needs its link capsules")
-        tool = self._tool(raw.get("tool"))
-        if tool is not None and "tool_radius" in raw:
+        arm = self.section(ArmConfig, raw, "arm")
+        if arm.q_min is not None and arm.q_max is not None:
+            if len(arm.q_min) != len(arm.q_max):
+                raise self.fail("arm.q_max", "q_min and q_max have different lengths")
+            for i, (lo, hi) in enumerate(zip(arm.q_min, arm.q_max, strict=True)):
+                if not lo < hi:
+                    raise self.fail(f"arm.q_max[{i}]", f"{hi} rad is not above q_min {lo} rad")
+        return arm
+
+    def optional_string(self, value: Any, key: str) -> str | None:
+        return self.string(value, key) if value is not None else None
+
+    def urdf_has_a_file(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
+        if values["model"] == "urdf" and values["urdf"] is None:
+            raise self.fail(key, "model 'urdf' needs the URDF file's path")
+
+    def urdf_has_a_flange(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
+        if values["model"] == "urdf" and values["flange_frame"] is None:
+            raise self.fail(key, "model 'urdf' needs the flange frame's name")
+
+    def link_radii_not_negative(
+        self, values: dict[str, Any], raw: Mapping[str, Any], key: str
+    ) -> None:
+        for i, r in enumerate(values["link_radii"] or ()):
+            if r < 0:
+                raise self.fail(f"{key}[{i}]", f"{r} m is negative")
+
+    def capsules(self, value: Any, key: str) -> tuple[CapsuleSpec, ...] | None:
+        if value is None:
+            return None
+        if not isinstance(value, list) or not value:
+            raise self.fail(key, "expected a non-empty list of capsules")
+        return tuple(self._capsule(c, f"{key}[{i}]") for i, c in enumerate(value))
+
+    def urdf_has_capsules(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
+        if values["model"] == "urdf" and values["capsules"] is None:
+            raise self.fail(key, "model 'urdf' needs its link capsules")
+
+    def tool_replaces_tool_radius(
+        self, values: dict[str, Any], raw: Mapping[str, Any], key: str
+    ) -> None:
+        if values["tool"] is not None and "tool_radius" in raw:
             raise self.fail(
                 "arm.tool_radius",
                 "is the radius of the flange -> TCP capsule, which arm.tool replaces: "
                 "give each arm.tool capsule its radius and delete tool_radius",
             )
-        limits = {}
-        for name, high in (("q_min", 100.0), ("q_max", 100.0), ("qd_max", 100.0)):
-            value = raw.get(name)
-            limits[name] = None if value is None else self.vector(value, f"arm.{name}", None, high)
-        if limits["qd_max"] is not None:
-            for i, v in enumerate(limits["qd_max"]):
-                if v <= 0:
-                    raise self.fail(f"arm.qd_max[{i}]", f"{v} rad/s is not positive")
-        if limits["q_min"] is not None and limits["q_max"] is not None:
-            if len(limits["q_min"]) != len(limits["q_max"]):
-                raise self.fail("arm.q_max", "q_min and q_max have different lengths")
-            for i, (lo, hi) in enumerate(zip(limits["q_min"], limits["q_max"], strict=True)):
-                if not lo < hi:
-                    raise self.fail(f"arm.q_max[{i}]", f"{hi} rad is not above q_min {lo} rad")
-        return ArmConfig(
-            model=model,
-            urdf=urdf,
-            flange_frame=flange,
-            base=base,
-            tcp=tcp,
-            tool_radius=tool_radius,
-            tool=tool,
-            link_radii=link_radii,
-            capsules=capsules,
-            **limits,
-        )
+
+    def joint_speeds_positive(
+        self, values: dict[str, Any], raw: Mapping[str, Any], key: str
+    ) -> None:
+        for i, v in enumerate(values["qd_max"] or ()):
+            if v <= 0:
+                raise self.fail(f"{key}[{i}]", f"{v} rad/s is not positive")
 
     def _capsule(self, raw: Any, key: str) -> CapsuleSpec:
         raw = self.mapping(raw, key)
@@ -661,24 +684,24 @@ class _Reader:
             radius=self.number(raw["radius"], f"{key}.radius", 0.0, 1.0),
         )
 
-    def _tool(self, raw: Any) -> tuple[ToolCapsuleSpec, ...] | None:
+    def tool(self, raw: Any, where: str) -> tuple[ToolCapsuleSpec, ...] | None:
         if raw is None:
             return None
         if not isinstance(raw, list) or not raw:
             raise self.fail(
-                "arm.tool",
+                where,
                 "expected a non-empty list of capsules {name, from, to, radius}, got "
                 f"{shown(raw)} (leave the key out for one capsule from the flange to the TCP)",
             )
         if len(raw) > MAX_TOOL_CAPSULES:
             raise self.fail(
-                "arm.tool",
+                where,
                 f"{len(raw)} capsules, at most {MAX_TOOL_CAPSULES}: each one adds rows to "
                 "every cycle; draw fewer, larger capsules around the tool and its part",
             )
         specs: list[ToolCapsuleSpec] = []
         for i, item in enumerate(raw):
-            key = f"arm.tool[{i}]"
+            key = f"{where}[{i}]"
             item = self.mapping(item, key)
             self.no_unknown(item, key, ("name", "from", "to", "radius", "walls"))
             for name in ("name", "from", "to", "radius"):
@@ -693,7 +716,7 @@ class _Reader:
                 )
             for j, other in enumerate(specs):
                 if other.name == name:
-                    raise self.fail(f"{key}.name", f"{shown(name)} is already arm.tool[{j}]'s name")
+                    raise self.fail(f"{key}.name", f"{shown(name)} is already {where}[{j}]'s name")
             ends = []
             for end in ("from", "to"):
                 # No per-coordinate bound: the reach check below says why it fails.
@@ -722,7 +745,9 @@ class _Reader:
     def timing(self, raw: Mapping[str, Any]) -> TimingConfig:
         return self.section(TimingConfig, raw, "timing")
 
-    def braking_below_delta_t(self, values: dict[str, Any], key: str) -> None:
+    def braking_below_delta_t(
+        self, values: dict[str, Any], raw: Mapping[str, Any], key: str
+    ) -> None:
         braking, delta_t = values["braking_time"], values["delta_t"]
         if not braking < delta_t:
             raise self.fail(
@@ -792,7 +817,7 @@ class _Reader:
     def optional_path(self, value: Any, key: str) -> str | None:
         return self.path(value, key) if value is not None else None
 
-    def playback_has_a_file(self, values: dict[str, Any], key: str) -> None:
+    def playback_has_a_file(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
         if values["source"] is SensorSource.PLAYBACK and values["playback_file"] is None:
             raise self.fail(key, "source 'playback' needs a file")
 
