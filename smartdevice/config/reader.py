@@ -44,6 +44,14 @@ from smartdevice.config.schema import (
 from smartdevice.errors import ConfigError
 from smartdevice.yamlfile import YamlError, parse_yaml, shown
 
+#: What an arm of model ``urdf`` must give, by key (no built-in model to fall back on),
+#: as its error says it.
+URDF_NEEDS: dict[str, str] = {
+    "urdf": "the URDF file's path",
+    "flange_frame": "the flange frame's name",
+    "capsules": "its link capsules",
+}
+
 
 def default_config_path() -> Path:
     """The packaged default cell (``smartdevice/data/default_cell.yaml``)."""
@@ -224,13 +232,10 @@ class _Reader:
     def optional_string(self, value: Any, key: str) -> str | None:
         return self.string(value, key) if value is not None else None
 
-    def urdf_has_a_file(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
-        if values["model"] == "urdf" and values["urdf"] is None:
-            raise self.fail(key, "model 'urdf' needs the URDF file's path")
-
-    def urdf_has_a_flange(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
-        if values["model"] == "urdf" and values["flange_frame"] is None:
-            raise self.fail(key, "model 'urdf' needs the flange frame's name")
+    def needed_by_urdf(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
+        name = key.rpartition(".")[2]
+        if values["model"] == "urdf" and values[name] is None:
+            raise self.fail(key, f"model 'urdf' needs {URDF_NEEDS[name]}")
 
     def link_radii_not_negative(
         self, values: dict[str, Any], raw: Mapping[str, Any], key: str
@@ -245,10 +250,6 @@ class _Reader:
         if not isinstance(value, list) or not value:
             raise self.fail(key, "expected a non-empty list of capsules")
         return tuple(self._capsule(c, f"{key}[{i}]") for i, c in enumerate(value))
-
-    def urdf_has_capsules(self, values: dict[str, Any], raw: Mapping[str, Any], key: str) -> None:
-        if values["model"] == "urdf" and values["capsules"] is None:
-            raise self.fail(key, "model 'urdf' needs its link capsules")
 
     def tool_replaces_tool_radius(
         self, values: dict[str, Any], raw: Mapping[str, Any], key: str

@@ -171,11 +171,11 @@ class ArmConfig:
     model: str = field(default="ur5", metadata=_choice(ARM_MODELS))
     #: URDF file (absolute) when ``model == "urdf"``.
     urdf: str | None = field(
-        default=None, metadata={**_custom("optional_path"), "check": "urdf_has_a_file"}
+        default=None, metadata={**_custom("optional_path"), "check": "needed_by_urdf"}
     )
     #: Frame of the tool flange in the URDF (``model == "urdf"`` only).
     flange_frame: str | None = field(
-        default=None, metadata={**_custom("optional_string"), "check": "urdf_has_a_flange"}
+        default=None, metadata={**_custom("optional_string"), "check": "needed_by_urdf"}
     )
     #: Pose of the robot's base frame in the cell frame, where skeletons, walls and
     #: diagnostics live [m, rad]. Targets and waypoints stay UR poses in the robot's
@@ -193,7 +193,7 @@ class ArmConfig:
     )
     #: Capsules replacing the built-in ones (required for ``urdf``), or None.
     capsules: tuple[CapsuleSpec, ...] | None = field(
-        default=None, metadata={**_custom("capsules"), "check": "urdf_has_capsules"}
+        default=None, metadata={**_custom("capsules"), "check": "needed_by_urdf"}
     )
     #: The tool and its payload as capsules on the flange, replacing the flange -> TCP
     #: capsule, or None (that capsule, with ``tool_radius``).
