@@ -180,3 +180,12 @@ def test_no_package_has_an_import_circle(package):
     assert len(graph) > 5  # the walk read the package
     found = circle(graph)
     assert found is None, " -> ".join(found)
+
+
+def test_the_walk_reads_the_modules_split_out_of_config_and_connection():
+    # config became a package (schema, reader) and connection's answers a module of
+    # their own: the circle test above sees them only if the walk reads them.
+    graph = package_graph("smartdevice")
+    assert graph["smartdevice.config"] >= {"smartdevice.config.schema", "smartdevice.config.reader"}
+    assert "smartdevice.config.schema" in graph["smartdevice.config.reader"]
+    assert "smartdevice.answers" in graph["smartdevice.connection"]
