@@ -128,7 +128,7 @@ def _vector(length: int | None, limit: float, unit: str, *, optional: bool = Fal
 
 
 def _custom(reader: str) -> dict[str, Any]:
-    """A field read by the ``_Reader`` method ``reader(value, key)``."""
+    """A field read by the method ``reader(value, key)`` of ``reader._Reader``."""
     return {"read": reader}
 
 

@@ -10,7 +10,9 @@ import itertools
 import json
 from pathlib import Path
 
+from smartdevice import config
 from smartdevice.config import config_from_dict
+from smartdevice.config.reader import _Reader
 from smartdevice.errors import ConfigError
 
 #: The scalar keys of each section, as main read them.
@@ -138,3 +140,21 @@ def test_every_arm_key_fails_and_reads_word_for_word_as_before():
     got = [[label, _arm_outcome(arm)] for label, arm in _arm_cases()]
     assert len(got) == len(expected)
     assert [g for g, e in zip(got, expected, strict=True) if g != e] == []
+
+
+def test_every_reader_and_check_the_schema_names_is_a_method_of_the_reader():
+    # The schema names them by string (it does not import the reader): a misspelt name
+    # would fail only when a file gives that key.
+    cell = config.CellConfig()
+    sections = {type(getattr(cell, f.name)) for f in dataclasses.fields(cell) if f.name != "source"}
+    sections |= {config.TrackedConfig, config.ReachConfig}  # human.tracked, human.reach
+    named = {
+        f.metadata[kind]
+        for cls in sections
+        for f in dataclasses.fields(cls)
+        for kind in ("read", "check")
+        if kind in f.metadata
+    }
+    assert {"tool", "needed_by_urdf", "reach", "host"} <= named  # the walk read the sections
+    generic = {"number", "integer", "boolean", "choice", "vector"}
+    assert sorted(n for n in named - generic if not callable(getattr(_Reader, n, None))) == []
