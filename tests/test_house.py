@@ -204,3 +204,23 @@ def test_the_walk_reads_the_modules_split_out_of_config_and_connection():
     assert graph["smartdevice.config"] >= {"smartdevice.config.schema", "smartdevice.config.reader"}
     assert "smartdevice.config.schema" in graph["smartdevice.config.reader"]
     assert "smartdevice.answers" in graph["smartdevice.connection"]
+
+
+#: The most lines a module of the product or the tools may have [lines]: one concern a
+#: maintainer reads in a sitting. Tests are left out (tables of cases grow long).
+MAX_MODULE_LINES = 600
+
+
+def test_no_module_outside_the_tests_is_longer_than_a_sitting():
+    sources = [
+        path
+        for package in ("smartdevice", "protocol", "urscript", "tools")
+        for path in (ROOT / package).rglob("*.py")
+    ]
+    assert len(sources) > 100  # the walk read the tree
+    long = {
+        str(path.relative_to(ROOT)): count
+        for path in sources
+        if (count := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+    }
+    assert long == {}

@@ -2,36 +2,9 @@
 
 One ``step(dt)`` per control frame (8 ms CB3, 2 ms e-Series). The servo is ideal: the
 actual state is the commanded state of the step (no tracking error), so ``actual_*`` and
-``target_*`` agree. Motion semantics (decisions where UR's manual is silent are marked):
-
-- ``movej``: a trapezoid on the leading joint (largest displacement) at ``v``, ``a``; the
-  other joints are scaled so all finish together (a straight line in joint space).
-- ``movel``: the TCP on a straight line, orientation interpolated along the geodesic, a
-  trapezoid on the path length at ``v``, ``a``. A pure rotation uses ``v``, ``a`` as
-  [rad/s, rad/s^2] (decision). The line is checked before it starts (inverse kinematics
-  every ``tools.sim.motion.PLAN_STEP``); the speed is lowered where a joint would exceed
-  its speed limit (decision: UR slows near singularities). The blend radius ``r`` is
-  ignored (blend-free).
-- ``movec``: the TCP on the circular arc through the via point to the target
-  (``tools.fakeur.arcs``; orientation by the manual's ``mode``), a trapezoid on the arc
-  length at ``v``, ``a``, checked and slowed like ``movel``; blend-free. A protective
-  stop during an arc resumes with a line to its end (decision).
-- ``t`` > 0 fixes the duration of either move (``tools.sim.profiles.Trapezoid``). A new
-  move starts from rest along its path (decision: moves are blend-free).
-- ``servoj``: tracks its target with a feed-forward of the target's own rate plus a
-  correction with time constant ``lookahead_time * 300 / gain`` (300 = UR's default
-  gain, so lookahead 0.1 s and gain 300 give 0.1 s), bounded by the joint speed and
-  acceleration limits (a model of UR's servo, not its exact algorithm).
-- ``speedj``/``speedl``: ramp to the joint speed / tool twist at ``a`` (leading axis or
-  linear part); after ``t`` > 0 the arm brakes to rest at the same ``a`` (decision;
-  every frame that starts before ``t`` runs the speed, so a ``t`` under one frame moves
-  the arm for one).
-- ``stopj``: brake every joint at ``a`` (leading joint) along the current joint velocity;
-  ``stopl``: brake along the current tool line (or tool twist) at ``a``.
-- ``speed_fraction`` in (0, 1] (UR's speed slider) runs moves on a clock slowed by the
-  fraction (so velocities scale by f and accelerations by f^2), scales ``speedj``/
-  ``speedl`` targets and the ``servoj`` speed limit; it changes at most ``SLIDER_RATE``
-  per second. Stops are never slowed.
+``target_*`` agree. What each motion command does (``movej``, ``movel``, ``movec``,
+``servoj``, ``speedj``/``speedl``, ``stopj``/``stopl``, the speed slider) is stated in
+``tools.sim.motion``, beside the motions that do it.
 
 PFL: with an ``operator`` the arm checks its capsules against the actual body each step;
 a touch raises a category-0 protective stop (halt at once, ``protective_stop_active()``),
