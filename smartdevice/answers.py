@@ -23,6 +23,7 @@ from protocol.session import Session
 from protocol.status import Status
 from smartdevice.device import Device
 from smartdevice.lograte import Repeats, bounded
+from smartdevice.ports import PortKind
 from smartdevice.recording import Recorder
 from smartdevice.sensors import Refusal
 
@@ -35,14 +36,14 @@ class AnswersOwner(Protocol):
     """What the answers use of the server (``smartdevice.server.DeviceServer``)."""
 
     device: Device
-    handshaking: dict[str, dict[Any, None]]
+    handshaking: dict[PortKind, dict[Any, None]]
     error_repeats: Repeats
 
     @property
     def recorder(self) -> Recorder | None:
         """The device's recorder (None: not recording)."""
 
-    def in_use(self, port_kind: str) -> int:
+    def in_use(self, port_kind: PortKind) -> int:
         """Established sessions on the ``port_kind`` port [-]."""
 
     def tell_untold_later(self) -> None:
@@ -56,7 +57,7 @@ class Answers:
     server: AnswersOwner
     loop: asyncio.AbstractEventLoop
     session: Session | None
-    port_kind: str
+    port_kind: PortKind
     peer: str
     host: str
     refusing: bool
@@ -111,14 +112,14 @@ class Answers:
             self._established = True
             self._record_open(now)  # if the flood kept its "connected" quiet
             return session.send(Welcome())
-        if isinstance(event, Request) and self.port_kind == "robot":
+        if isinstance(event, Request) and self.port_kind == PortKind.ROBOT:
             answer = device.cycle(event, self.peer, now)
             if answer.status is not self._reply_status:
                 self._log_status_change(answer.status)
             reply = self._send_reply(answer, now)
             self._schedule_prewarm(event, now)
             return reply
-        if isinstance(event, Skeleton) and self.port_kind == "sensor":
+        if isinstance(event, Skeleton) and self.port_kind == PortKind.SENSOR:
             # Only the sensor port (its own allowlist): whoever sends frames decides
             # what the device sees, so a robot port's peer may not.
             refusal = device.apply_skeleton(event.frame, self.peer, now)
@@ -128,7 +129,7 @@ class Answers:
             if event.ack:
                 return session.send(SkeletonAck(event.seq, event.frame.t))
             return b""
-        if isinstance(event, Subscribe) and self.port_kind == "robot":
+        if isinstance(event, Subscribe) and self.port_kind == PortKind.ROBOT:
             self._start_monitor()
             return b""
         if isinstance(event, Bye):

@@ -41,6 +41,7 @@ from smartdevice.answers import Answers, AnswersOwner
 from smartdevice.config import CellConfig
 from smartdevice.device import Monitor
 from smartdevice.lograte import bounded
+from smartdevice.ports import PortKind
 
 #: The server's logger: the sessions' lines are the server's, as before the split
 #: (operators' filters and the log format name "smartdevice.server").
@@ -120,9 +121,9 @@ class Owner(AnswersOwner, Protocol):
     closing: bool
     connections: set[Connection]
     refusals: int
-    handshaking: dict[str, dict[Connection, None]]
+    handshaking: dict[PortKind, dict[Connection, None]]
 
-    def allowed(self, peer_host: str, port_kind: str = "robot") -> bool:
+    def allowed(self, peer_host: str, port_kind: PortKind = PortKind.ROBOT) -> bool:
         """Whether ``peer_host`` may connect to the ``port_kind`` port."""
 
     def say_connection(self, what: str, now: float) -> bool:
@@ -159,9 +160,9 @@ class Connection(Answers, asyncio.Protocol):
     """One accepted connection: admission, its session, its turns, its timers; what it
     answers to each message is ``Answers``'."""
 
-    def __init__(self, server: Owner, port_kind: str) -> None:
+    def __init__(self, server: Owner, port_kind: PortKind) -> None:
         self.server = server
-        self.port_kind = port_kind  # "robot" or "sensor"
+        self.port_kind = port_kind
         self.loop = asyncio.get_running_loop()
         self.peer = "?"
         self.host = ""  # the peer's address without the port (its errors are counted so)
@@ -234,7 +235,7 @@ class Connection(Answers, asyncio.Protocol):
     @property
     def limit(self) -> int:
         """Most established sessions on this connection's port [-]."""
-        if self.port_kind == "robot":
+        if self.port_kind == PortKind.ROBOT:
             return self.server.config.network.max_clients
         return MAX_SENSOR_CLIENTS
 
@@ -516,7 +517,7 @@ class Connection(Answers, asyncio.Protocol):
                 timer.cancel()
         if self.monitor is not None:
             self.server.device.remove_monitor(self.monitor)
-        if self.port_kind == "sensor":
+        if self.port_kind == PortKind.SENSOR:
             self.server.device.sensor_closed(self.peer)
         self.server.handshaking[self.port_kind].pop(self, None)
         if self in self.server.connections:

@@ -31,12 +31,13 @@ import socket
 from collections.abc import Callable
 
 from protocol.status import Status
-from smartdevice.config import GUARANTEES, CellConfig
+from smartdevice.config import GUARANTEES, CellConfig, SensorSource
 from smartdevice.connection import Connection, QueuedTurn
 from smartdevice.device import Device
 from smartdevice.errors import ServerError
 from smartdevice.eventloop import wait_for_signal
 from smartdevice.lograte import Flood, Repeats
+from smartdevice.ports import PortKind
 from smartdevice.recording import Recorder
 
 logger = logging.getLogger(__name__)
@@ -126,15 +127,18 @@ class DeviceServer:
         self.allowlists = {
             kind: tuple(ipaddress.ip_network(entry, strict=False) for entry in entries)
             for kind, entries in (
-                ("robot", config.network.allowlist),
-                ("sensor", config.sensor.stream_allowlist),
+                (PortKind.ROBOT, config.network.allowlist),
+                (PortKind.SENSOR, config.sensor.stream_allowlist),
             )
         }
         self.connections: set[Connection] = set()
         self._servers: list[asyncio.Server] = []
         self.refusals = 0  # refused connections still open (to send the refusal)
         #: Connections still in their handshake, per port kind, oldest first.
-        self.handshaking: dict[str, dict[Connection, None]] = {"robot": {}, "sensor": {}}
+        self.handshaking: dict[PortKind, dict[Connection, None]] = {
+            PortKind.ROBOT: {},
+            PortKind.SENSOR: {},
+        }
         #: Connection lines said per interval: a flood is told in one line per interval.
         self.connection_lines = Flood(CONNECTION_LINES_PER_INTERVAL, CONNECTION_LOG_INTERVAL)
         self._flood_timer: asyncio.TimerHandle | None = None
@@ -161,14 +165,18 @@ class DeviceServer:
         try:
             loop = asyncio.get_running_loop()
             robot = await _listen(
-                loop, lambda: Connection(self, "robot"), self.host, self._port, self.reuse_port
+                loop,
+                lambda: Connection(self, PortKind.ROBOT),
+                self.host,
+                self._port,
+                self.reuse_port,
             )
             self._servers.append(robot)
             self.port = robot.sockets[0].getsockname()[1]
-            if self.config.sensor.source == "stream":
+            if self.config.sensor.source == SensorSource.STREAM:
                 host = self.config.sensor.stream_host
                 sensor = await _listen(
-                    loop, lambda: Connection(self, "sensor"), host, self._sensor_port
+                    loop, lambda: Connection(self, PortKind.SENSOR), host, self._sensor_port
                 )
                 self._servers.append(sensor)
                 self.sensor_port = sensor.sockets[0].getsockname()[1]
@@ -182,7 +190,7 @@ class DeviceServer:
             " (IPv6 and IPv4)" if self.host in DUAL_STACK_HOSTS else "",
             f", skeleton stream on port {self.sensor_port}" if self.sensor_port else "",
         )
-        if self.config.sensor.source == "none":
+        if self.config.sensor.source == SensorSource.NONE:
             logger.warning(
                 "sensor.source is 'none': no human is ever seen, delta answers the arm's "
                 "own limits only (set sensor.source: stream or playback in the cell file)"
@@ -237,7 +245,7 @@ class DeviceServer:
         finally:
             await self.close()
 
-    def in_use(self, port_kind: str) -> int:
+    def in_use(self, port_kind: PortKind) -> int:
         """Sessions that hold one of the ``port_kind`` port's places: every connection
         not refused and past its handshake [-] (``max_clients`` counts these)."""
         handshaking = self.handshaking[port_kind]
@@ -267,7 +275,7 @@ class DeviceServer:
             text = f"{sum(told.values())} connection lines not logged one by one: {counts}"
             logger.warning("robot and sensor ports: %s", text)
             if (recorder := self.recorder) is not None:
-                recorder.session("*", now, "flood", "robot", None, text)
+                recorder.session("*", now, "flood", PortKind.ROBOT, None, text)
         if self.connection_lines.untold and not self.closing:
             loop = asyncio.get_running_loop()
             self._flood_timer = loop.call_later(CONNECTION_LOG_INTERVAL, self._tell_flood)
@@ -327,7 +335,7 @@ class DeviceServer:
         if self.device.publish_next():
             self.schedule_reports()
 
-    def allowed(self, peer_host: str, port_kind: str = "robot") -> bool:
+    def allowed(self, peer_host: str, port_kind: PortKind = PortKind.ROBOT) -> bool:
         """Whether ``peer_host`` may connect to the ``port_kind`` port ("robot": the
         network allowlist, "sensor": the stream allowlist; empty = everyone)."""
         allowlist = self.allowlists[port_kind]

@@ -34,7 +34,7 @@ import socket
 import sys
 
 from smartdevice.commands import integer_in, number_in, port_number
-from smartdevice.config import CellConfig, load_config
+from smartdevice.config import CellConfig, SensorSource, load_config
 from smartdevice.cpulatency import CPU_LATENCY_DEVICE, CpuLatencyError, CpuLatencyRequest
 from smartdevice.device import Device
 from smartdevice.errors import ServerError, SmartDeviceError
@@ -269,7 +269,7 @@ def _reserve_port(host: str, port: int) -> socket.socket:
 
 def _run_workers(args: argparse.Namespace, config: CellConfig) -> int:
     """Spawn the workers on one shared port, wait for a signal, stop them."""
-    if config.sensor.source == "stream" or args.record:
+    if config.sensor.source == SensorSource.STREAM or args.record:
         print(
             "smartdevice serve: --workers > 1 works with sensor.source none or playback and "
             "without --record",
