@@ -163,10 +163,6 @@ class Dynamics:
         matrix = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
         return np.triu(matrix) + np.triu(matrix, 1).T  # crba fills the upper triangle
 
-    def gravity_torques(self, q: Sequence[float], gravity: Sequence[float] | None = None):
-        """Joint torques holding the arm still at ``q`` against gravity [N m]."""
-        return self.inverse_dynamics(q, np.zeros(6), np.zeros(6), gravity)
-
     def coriolis_torques(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
         """Coriolis and centrifugal joint torques ``C(q, qd) qd`` [N m]."""
         self.model.gravity = pin.Motion.Zero()
