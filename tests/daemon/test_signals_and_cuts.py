@@ -184,6 +184,27 @@ def thread_kill(pid: int, tid: int, signum: int) -> None:
         raise OSError(ctypes.get_errno(), f"tgkill({pid}, {tid}, {signum})")
 
 
+def wait_taken(pid: int, tid: int, signum: int) -> None:
+    """Wait until thread ``tid`` of ``pid`` has taken its pending ``signum`` (at most
+    ``SIGNAL_TIMEOUT``), or until the thread is gone (a default action killed it).
+
+    A signal sent to one thread waits for that thread to run: on a loaded machine a
+    BLAS thread spinning for the CPU took it only after the next signal was sent.
+    """
+    bit = 1 << (signum - 1)
+    deadline = time.monotonic() + SIGNAL_TIMEOUT
+    while time.monotonic() < deadline:
+        try:
+            status = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+        except OSError:
+            return  # the thread (or the whole process) is gone
+        pending = next(line for line in status.splitlines() if line.startswith("SigPnd:"))
+        if not int(pending.split()[1], 16) & bit:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"thread {tid} of {pid} did not take signal {signum}")
+
+
 def test_workers_parent_takes_a_signal_on_any_of_its_threads(tmp_path):
     # A process-directed signal goes to any thread that does not block it. The parent
     # blocked its signals for sigwait in the main thread only, so one that arrived while
@@ -199,6 +220,7 @@ def test_workers_parent_takes_a_signal_on_any_of_its_threads(tmp_path):
         assert others, "the parent has no thread besides its main one (OPENBLAS_NUM_THREADS?)"
         for tid in others:
             thread_kill(process.pid, tid, signal.SIGUSR1)
+            wait_taken(process.pid, tid, signal.SIGUSR1)
         with socket.create_connection(("127.0.0.1", port), timeout=5) as robot:
             reader = robot.makefile("rb")
             robot.sendall(b"HELLO 2\n")
