@@ -104,7 +104,11 @@ async def _until(condition) -> None:
     raise AssertionError(f"not reached in {MAX_POLLS} polls of the loop")
 
 
-def test_a_handshake_and_a_request_are_answered_in_the_same_callback(core):
+def test_a_handshake_and_a_request_are_answered_in_the_same_callback(core, monkeypatch):
+    # A turn past its time budget leaves the rest to a later turn; under load the
+    # handshake alone took longer than the 2.5 ms, and the request waited for that turn.
+    monkeypatch.setattr(connection_module, "TURN_BUDGET", LONG_TIMEOUT)
+
     async def scenario():
         server = _server(core)
         connection, transport = _connect(server)
