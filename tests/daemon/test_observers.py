@@ -4,6 +4,7 @@ one request in flight per session, a time budget per turn, bounded error text.""
 from __future__ import annotations
 
 import asyncio
+import select
 
 import msgpack
 from daemon_helpers import (
@@ -247,6 +248,16 @@ def _pipelined(count: int) -> bytes:
     )
 
 
+def arrived(server, peer: str) -> None:
+    """Block until the bytes sent by ``peer`` are readable on the server's side of its
+    connection (at most 5 s): on a loaded host loopback delivery can lag a loop turn,
+    and a test about turns must not depend on it."""
+    (connection,) = [c for c in server.connections if c.peer == peer]
+    sock = connection.transport.get_extra_info("socket")
+    readable, _, _ = select.select([sock], [], [], 5.0)
+    assert readable, f"{peer}'s bytes did not reach the server in 5 s"
+
+
 def test_a_pipelining_peer_waits_for_itself_not_the_robot_for_it(core, monkeypatch):
     order: list[str] = []
 
@@ -262,6 +273,7 @@ def test_a_pipelining_peer_waits_for_itself_not_the_robot_for_it(core, monkeypat
                 if len(order) == 1:
                     # The robot's request arrives while the peer's first one is computed.
                     robot.writer.write(request_line(99))
+                    arrived(server, robot.name)
                 return cycle(request, peer, now)
 
             monkeypatch.setattr(server.device, "cycle", spy)
@@ -293,6 +305,7 @@ def test_backlogs_take_one_turn_of_the_loop_between_them_not_one_each(core, monk
                 if order[-1] == ("piper", 1) and order.count(("piper", 1)) == 1:
                     # The first backlog turn: the robot's request arrives meanwhile.
                     robot.writer.write(request_line(99))
+                    arrived(server, robot.name)
                 return cycle(request, peer, now)
 
             monkeypatch.setattr(server.device, "cycle", spy)
