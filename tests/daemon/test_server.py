@@ -366,7 +366,9 @@ def test_binary_garbage_and_oversized_frames(core):
 
 
 def test_a_slow_sender_times_out_and_never_delays_the_others(core):
-    config = make_config(network={"idle_timeout": 0.4})
+    # 1 s of idleness leaves room for 4 exchanges of the other robot on a host slowed 5x
+    # (0.4 s left only just 4 at full speed: one run under load had fewer).
+    config = make_config(network={"idle_timeout": 1.0})
 
     async def scenario():
         async with running(config, core) as server:
@@ -376,8 +378,7 @@ def test_a_slow_sender_times_out_and_never_delays_the_others(core):
             answers = []
             for i, byte in enumerate(line[:-1]):
                 slow.writer.write(bytes([byte]))  # one byte per 50 ms: never a whole line
-                if i % 2 == 0:
-                    answers.append(reply_of(await fast.exchange(request_line(i))))
+                answers.append(reply_of(await fast.exchange(request_line(i))))
                 await asyncio.sleep(0.05)
                 if slow.reader.at_eof():
                     break
