@@ -92,6 +92,12 @@ def test_record_then_replay_reports_no_difference(core, tmp_path):
                     await robot.exchange(request_line(10 * k + seq, t=0.1 * seq))
             await robot.exchange(b"REQ 99 nan\n")
             await robot.close()
+            # The robot's close is read before the camera closes: on a loaded machine the
+            # two ends' closes reached the device in either order.
+            for _ in range(500):
+                if all(c.port_kind != "robot" for c in server.connections):
+                    break
+                await asyncio.sleep(0.01)
             await camera.close()
             # The device reads both ends closed before it shuts down (else, on a loaded
             # machine, its own close came first: "closed by the device").
