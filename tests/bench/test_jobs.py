@@ -29,8 +29,10 @@ def test_jobs_and_a_dask_cluster_give_the_serial_results_in_order_with_progress(
     said: dict[str, list[str]] = {"serial": [], "jobs": [], "dask": []}
     serial = run_jobs(JOBS, 1, progress=said["serial"].append)
     parallel = run_jobs(JOBS, 2, progress=said["jobs"].append)
+    # The scheduler's HTTP server listens even without a dashboard, on 8787 unless told:
+    # a free loopback port, as every server in the tests.
     with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address="127.0.0.1:0"
     ) as cluster:
         on_dask = run_jobs(JOBS, dask=cluster, progress=said["dask"].append)
     assert all("error" not in summary for summary in serial), serial
