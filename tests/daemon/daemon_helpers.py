@@ -24,6 +24,21 @@ Q = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
 TARGET = (0.3, -0.45, 0.25, 0.0, 3.1416, 0.0)
 READ_TIMEOUT = 5.0  # [s] generous: a failing test should fail, not hang
 
+#: How often ``until`` looks [s], and how many times by default [-]: 5 s in all.
+POLL_EVERY = 0.01
+POLLS = 500
+
+
+async def until(condition, what: str, polls: int = POLLS, every: float = POLL_EVERY) -> None:
+    """Let the loop run until ``condition()`` holds, looking every ``every`` [s] at most
+    ``polls`` times: for what the server does that a test cannot await. AssertionError
+    naming ``what`` if it never holds."""
+    for _ in range(polls):
+        if condition():
+            return
+        await asyncio.sleep(every)
+    raise AssertionError(f"never in {polls * every:g} s: {what}")
+
 
 def request_line(seq: int, t: float = 0.5, flags: int = 13) -> bytes:
     """A request exactly as the URScript's to_str forms print it."""

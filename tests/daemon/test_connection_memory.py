@@ -19,7 +19,7 @@ from smartdevice import connection as connection_module
 from smartdevice.connection import MESSAGES_PER_TURN, Connection
 from smartdevice.device import Device
 from smartdevice.server import DeviceServer
-from tests.daemon.daemon_helpers import make_config, request_line
+from tests.daemon.daemon_helpers import make_config, request_line, until
 
 #: Session timeouts far beyond any test here [s]: the timers must not fire mid-test on
 #: a slow machine (the timeouts have their own socket tests).
@@ -95,15 +95,6 @@ def _replies(transport: FakeTransport) -> list[Reply | Welcome]:
     return [ascii.decode_tuple(line) for line in transport.lines()]
 
 
-async def _until(condition) -> None:
-    """Let the loop run its timers until ``condition()``, at most ``MAX_POLLS`` times."""
-    for _ in range(MAX_POLLS):
-        if condition():
-            return
-        await asyncio.sleep(POLL)
-    raise AssertionError(f"not reached in {MAX_POLLS} polls of the loop")
-
-
 def test_a_handshake_and_a_request_are_answered_in_the_same_callback(core, monkeypatch):
     # A turn past its time budget leaves the rest to a later turn; under load the
     # handshake alone took longer than the 2.5 ms, and the request waited for that turn.
@@ -154,7 +145,9 @@ def test_a_pipelined_burst_is_answered_one_request_per_turn_in_order_then_read_a
         # The first request at once; the rest waits for later turns, unread meanwhile.
         assert [r.seq for r in _replies(transport)[1:]] == [1]
         assert not transport.reading
-        await _until(lambda: len(transport.lines()) == 1 + count)
+        await until(
+            lambda: len(transport.lines()) == 1 + count, "the backlog answered", MAX_POLLS, POLL
+        )
         replies = _replies(transport)[1:]
         assert [r.seq for r in replies] == list(range(1, count + 1))
         assert all(r.status == Status.OK for r in replies)
@@ -175,7 +168,7 @@ def test_a_peer_that_stops_reading_is_not_read_and_is_aborted_after_the_write_ti
         connection.data_received(b"HELLO 2\n")
         connection.pause_writing()
         assert not transport.reading and not transport.aborted
-        await _until(lambda: transport.aborted)
+        await until(lambda: transport.aborted, "the stalled peer aborted", MAX_POLLS, POLL)
         connection.connection_lost(None)
 
     asyncio.run(scenario())
@@ -188,7 +181,7 @@ def test_a_peer_that_reads_again_in_time_is_not_aborted(core):
         connection.data_received(b"HELLO 2\n")
         connection.pause_writing()
         connection.resume_writing()
-        await _until(lambda: transport.reading)
+        await until(lambda: transport.reading, "reading resumed", MAX_POLLS, POLL)
         connection.data_received(request_line(2))
         assert _replies(transport)[-1].seq == 2
         assert connection._write_timer is None and not transport.aborted

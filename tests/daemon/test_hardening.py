@@ -20,6 +20,7 @@ from daemon_helpers import (
     make_config,
     request_line,
     running,
+    until,
 )
 
 from protocol import ascii, binary, limits
@@ -364,15 +365,6 @@ def test_a_robot_is_served_at_once_while_300_idle_connections_are_held_open(
     assert re.search(r": \d+ closed, \d+ connected, \d+ evicted$", told), told
 
 
-async def _until(condition, what: str) -> None:
-    """Wait (bounded) until the server has done something the test cannot await."""
-    for _ in range(500):
-        if condition():
-            return
-        await asyncio.sleep(0.01)
-    raise AssertionError(f"never: {what}")
-
-
 def test_a_full_handshake_cap_evicts_the_oldest_pending_one_with_a_status_in_its_dialect(
     core,
 ):
@@ -386,7 +378,7 @@ def test_a_full_handshake_cap_evicts_the_oldest_pending_one_with_a_status_in_its
             robot_writer.write(b"HEL")  # an ASCII peer in the middle of its hello
             peer_reader, peer_writer = await asyncio.open_connection("127.0.0.1", server.port)
             peer_writer.write(b"\x00\x00")  # a binary one in the middle of a frame header
-            await _until(
+            await until(
                 lambda: len(pending) == 2 and all(c.session.dialect for c in pending),
                 "both read",
             )
@@ -394,7 +386,7 @@ def test_a_full_handshake_cap_evicts_the_oldest_pending_one_with_a_status_in_its
             others += [
                 await asyncio.open_connection("127.0.0.1", server.port) for _ in range(cap - 3)
             ]
-            await _until(lambda: len(pending) == cap, "the cap is full")
+            await until(lambda: len(pending) == cap, "the cap is full")
             others.append(await asyncio.open_connection("127.0.0.1", server.port))
             read = robot_reader.readline()
             assert await asyncio.wait_for(read, 5.0) == b"(2, 32, 17)\n"  # TOO_MANY_CLIENTS

@@ -19,6 +19,7 @@ from daemon_helpers import (
     human,
     request_line,
     running,
+    until,
 )
 
 from protocol import binary
@@ -94,18 +95,14 @@ def test_record_then_replay_reports_no_difference(core, tmp_path):
             await robot.close()
             # The robot's close is read before the camera closes: on a loaded machine the
             # two ends' closes reached the device in either order.
-            for _ in range(500):
-                if all(c.port_kind != "robot" for c in server.connections):
-                    break
-                await asyncio.sleep(0.01)
+            await until(
+                lambda: all(c.port_kind != "robot" for c in server.connections),
+                "the robot's close read",
+            )
             await camera.close()
             # The device reads both ends closed before it shuts down (else, on a loaded
             # machine, its own close came first: "closed by the device").
-            for _ in range(500):
-                if not server.connections:
-                    break
-                await asyncio.sleep(0.01)
-            assert not server.connections
+            await until(lambda: not server.connections, "both closes read")
 
     asyncio.run(scenario())
     report = replay(str(record))

@@ -16,6 +16,7 @@ from daemon_helpers import (
     make_config,
     request_line,
     running,
+    until,
 )
 
 from protocol import ascii, binary, limits
@@ -482,11 +483,12 @@ def test_a_monitor_that_never_reads_is_dropped_without_delaying_the_robot(core):
                 if not server.device.monitors:
                     break  # dropped from the cycle at once, when its queue overflowed
             assert not server.device.monitors
-            for _ in range(200):  # and its connection is aborted soon after
-                if not any(c.monitor for c in server.connections):
-                    break
-                await asyncio.sleep(0.01)
-            assert not any(c.monitor for c in server.connections)
+            # and its connection is aborted soon after
+            await until(
+                lambda: not any(c.monitor for c in server.connections),
+                "the monitor's connection aborted",
+                polls=200,
+            )
             await robot.close()
             monitor.writer.transport.abort()
 
