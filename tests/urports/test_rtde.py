@@ -168,6 +168,20 @@ def test_input_packages_move_the_speed_slider_and_the_registers(robot):
     assert [k for k, _ in warning] == [ord("M")]
 
 
+async def _outputs_after(
+    robot: FakeRobot, session: RtdeConnection, outputs: bytes, script: str
+) -> bytes:
+    """Subscribe ``outputs`` (comma-separated names) at 125 Hz, start, run ``script`` to
+    its end: the values of the one data package due after it (recipe id stripped)."""
+    session.receive_data(pack(ord("O"), struct.pack(">d", 125.0) + outputs), 0.0)
+    session.receive_data(pack(ord("S")), 0.0)
+    assert robot.run_script(script)
+    result = await robot.join()
+    assert result.status == "finished", result
+    (_, payload), = messages(session.due_packages(1.0))  # fmt: skip
+    return payload[1:]
+
+
 def test_scripts_read_the_input_registers_and_clients_read_the_outputs():
     script = (
         "def registers():\n"
@@ -188,13 +202,8 @@ def test_scripts_read_the_input_registers_and_clients_read_the_outputs():
         body = struct.pack(">id?", 42, 1.5, True)
         session.receive_data(pack(ord("U"), b"\x01" + body), 0.0)
         outputs = b"output_double_register_2,output_int_register_47,output_bit_register_70"
-        session.receive_data(pack(ord("O"), struct.pack(">d", 125.0) + outputs), 0.0)
-        session.receive_data(pack(ord("S")), 0.0)
-        assert robot.run_script(script)
-        result = await robot.join()
-        assert result.status == "finished", result
-        (_, payload), = messages(session.due_packages(1.0))  # fmt: skip
-        return list(struct.unpack(">di?", payload[1:]))
+        payload = await _outputs_after(robot, session, outputs, script)
+        return list(struct.unpack(">di?", payload))
 
     assert asyncio.run(scenario()) == [43.5, 84, True]
 
@@ -212,14 +221,8 @@ def test_clients_read_the_digital_outputs_a_script_set():
     async def scenario() -> int:
         robot = FakeRobot(SimArm("UR5"), "UR5", powered=True, realtime=False)
         session = v2_session(robot)
-        outputs = b"actual_digital_output_bits"
-        session.receive_data(pack(ord("O"), struct.pack(">d", 125.0) + outputs), 0.0)
-        session.receive_data(pack(ord("S")), 0.0)
-        assert robot.run_script(script)
-        result = await robot.join()
-        assert result.status == "finished", result
-        (_, payload), = messages(session.due_packages(1.0))  # fmt: skip
-        return struct.unpack(">Q", payload[1:])[0]
+        payload = await _outputs_after(robot, session, b"actual_digital_output_bits", script)
+        return struct.unpack(">Q", payload)[0]
 
     # Standard pins are bits 0-7, configurable 8-15, tool 16-17.
     assert asyncio.run(scenario()) == (1 << 2) | (1 << 9) | (1 << 16)
