@@ -65,23 +65,26 @@ async def run_monitor(args: argparse.Namespace) -> tuple[int, str, str]:
     return status, out.getvalue(), err.getvalue()
 
 
-def test_the_monitor_prints_each_cycle_with_the_binding_pair_of_a_human_in_view(core):
-    async def scenario():
-        async with running(stream_config(), core) as server:
-            camera = await show_human(server.sensor_port)
-            robot = await BinaryPeer.connect(server.port)
-            args = args_of(
-                f"127.0.0.1:{server.port}", "--json", "--count", "5",
-                "--duration", str(MONITOR_DURATION),
-            )  # fmt: skip
-            watching = asyncio.ensure_future(run_monitor(args))
-            sent = await cycle_until(robot, watching)
-            name = "{}:{}".format(*robot.writer.get_extra_info("sockname")[0:2])
-            for peer in (robot, camera):
-                await peer.close()
-            return await watching, sent, name, [c.name for c in core.arm.capsules]
+async def watched(core, *options: str) -> tuple[tuple[int, str, str], int, str]:
+    """A device with a human in view and a robot cycling until a monitor, run with
+    ``options``, ends: the monitor's (status, out, err), the requests the robot sent and
+    the robot's name."""
+    async with running(stream_config(), core) as server:
+        camera = await show_human(server.sensor_port)
+        robot = await BinaryPeer.connect(server.port)
+        args = args_of(f"127.0.0.1:{server.port}", *options)
+        watching = asyncio.ensure_future(run_monitor(args))
+        sent = await cycle_until(robot, watching)
+        name = "{}:{}".format(*robot.writer.get_extra_info("sockname")[0:2])
+        for peer in (robot, camera):
+            await peer.close()
+        return await watching, sent, name
 
-    (status, out, err), sent, name, links = asyncio.run(scenario())
+
+def test_the_monitor_prints_each_cycle_with_the_binding_pair_of_a_human_in_view(core):
+    options = ("--json", "--count", "5", "--duration", str(MONITOR_DURATION))
+    (status, out, err), sent, name = asyncio.run(watched(core, *options))
+    links = [c.name for c in core.arm.capsules]
     assert status == 0, err
     assert sent < MAX_REQUESTS
     assert "connected to 127.0.0.1:" in err and "subscribed" in err
@@ -102,19 +105,8 @@ def test_the_monitor_prints_each_cycle_with_the_binding_pair_of_a_human_in_view(
 
 
 def test_the_status_line_names_the_robot_its_delta_and_the_binding_pair(core):
-    async def scenario():
-        async with running(stream_config(), core) as server:
-            camera = await show_human(server.sensor_port)
-            robot = await BinaryPeer.connect(server.port)
-            # A status line a second: 3 cycles at least 1 s apart end after one line.
-            args = args_of(f"127.0.0.1:{server.port}", "--duration", "2.5")
-            watching = asyncio.ensure_future(run_monitor(args))
-            await cycle_until(robot, watching)
-            for peer in (robot, camera):
-                await peer.close()
-            return await watching
-
-    status, out, err = asyncio.run(scenario())
+    # A status line a second: 3 cycles at least 1 s apart end after one line.
+    (status, out, err), _, _ = asyncio.run(watched(core, "--duration", "2.5"))
     assert status == 0, err
     lines = [line for line in out.splitlines() if "robot" in line]
     assert lines, out
@@ -243,8 +235,7 @@ BLOCK_RERUN = "import sys; sys.modules['rerun'] = None; "
 @pytest.mark.parametrize("option", [["--rerun"], ["--rerun-save", "x.rrd"]])
 def test_without_rerun_the_rerun_options_are_a_usage_error_naming_the_extra(tmp_path, option):
     code = BLOCK_RERUN + (
-        "from smartdevice.cli import main; "
-        f"sys.exit(main(['monitor', '127.0.0.1:1', *{option!r}]))"
+        f"from smartdevice.cli import main; sys.exit(main(['monitor', '127.0.0.1:1', *{option!r}]))"
     )
     done = subprocess.run(
         [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
@@ -262,21 +253,8 @@ def test_the_rerun_recording_of_a_monitor_reads_back(core, tmp_path):
 
     path = tmp_path / "monitor.rrd"
 
-    async def scenario():
-        async with running(stream_config(), core) as server:
-            camera = await show_human(server.sensor_port)
-            robot = await BinaryPeer.connect(server.port)
-            args = args_of(
-                f"127.0.0.1:{server.port}", "--json", "--count", "4",
-                "--duration", str(MONITOR_DURATION), "--rerun-save", str(path),
-            )  # fmt: skip
-            watching = asyncio.ensure_future(run_monitor(args))
-            await cycle_until(robot, watching)
-            for peer in (robot, camera):
-                await peer.close()
-            return await watching
-
-    status, out, err = asyncio.run(scenario())
+    options = ("--json", "--count", "4", "--duration", str(MONITOR_DURATION))
+    (status, out, err), _, _ = asyncio.run(watched(core, *options, "--rerun-save", str(path)))
     assert status == 0, err
     cycles = [json.loads(line) for line in out.splitlines()]
     entities = read_recording(str(path))
