@@ -91,6 +91,13 @@ def _connect(server: DeviceServer, peer: tuple[str, int] = ("127.0.0.1", 50000))
     return connection, transport
 
 
+def _greeted(core) -> tuple[Connection, FakeTransport]:
+    """A robot connection of a fresh server, past its handshake (HELLO 2 answered)."""
+    connection, transport = _connect(_server(core))
+    connection.data_received(b"HELLO 2\n")
+    return connection, transport
+
+
 def _replies(transport: FakeTransport) -> list[Reply | Welcome]:
     return [ascii.decode_tuple(line) for line in transport.lines()]
 
@@ -120,9 +127,7 @@ def test_a_handshake_and_a_request_are_answered_in_the_same_callback(core, monke
 
 def test_a_request_fed_byte_by_byte_is_answered_once_at_its_newline(core):
     async def scenario():
-        server = _server(core)
-        connection, transport = _connect(server)
-        connection.data_received(b"HELLO 2\n")
+        connection, transport = _greeted(core)
         line = request_line(7)
         for i in range(len(line) - 1):
             connection.data_received(line[i : i + 1])
@@ -137,9 +142,7 @@ def test_a_request_fed_byte_by_byte_is_answered_once_at_its_newline(core):
 
 def test_a_pipelined_burst_is_answered_one_request_per_turn_in_order_then_read_again(core):
     async def scenario():
-        server = _server(core)
-        connection, transport = _connect(server)
-        connection.data_received(b"HELLO 2\n")
+        connection, transport = _greeted(core)
         count = 2 * MESSAGES_PER_TURN
         connection.data_received(b"".join(request_line(seq) for seq in range(1, count + 1)))
         # The first request at once; the rest waits for later turns, unread meanwhile.
@@ -163,9 +166,7 @@ def test_a_peer_that_stops_reading_is_not_read_and_is_aborted_after_the_write_ti
     monkeypatch.setattr(connection_module, "WRITE_TIMEOUT", 0.01)
 
     async def scenario():
-        server = _server(core)
-        connection, transport = _connect(server)
-        connection.data_received(b"HELLO 2\n")
+        connection, transport = _greeted(core)
         connection.pause_writing()
         assert not transport.reading and not transport.aborted
         await until(lambda: transport.aborted, "the stalled peer aborted", MAX_POLLS, POLL)
@@ -176,9 +177,7 @@ def test_a_peer_that_stops_reading_is_not_read_and_is_aborted_after_the_write_ti
 
 def test_a_peer_that_reads_again_in_time_is_not_aborted(core):
     async def scenario():
-        server = _server(core)
-        connection, transport = _connect(server)
-        connection.data_received(b"HELLO 2\n")
+        connection, transport = _greeted(core)
         connection.pause_writing()
         connection.resume_writing()
         await until(lambda: transport.reading, "reading resumed", MAX_POLLS, POLL)
@@ -234,9 +233,7 @@ def test_a_closing_server_aborts_a_newcomer(core):
 
 def test_half_a_line_then_eof_is_answered_truncated_and_closed(core):
     async def scenario():
-        server = _server(core)
-        connection, transport = _connect(server)
-        connection.data_received(b"HELLO 2\n")
+        connection, transport = _greeted(core)
         connection.data_received(request_line(3)[:10])
         assert connection.eof_received() is False  # the transport closes itself
         (_, reply) = _replies(transport)
